@@ -21,6 +21,7 @@
   <exec_depend>python3-numpy</exec_depend>
   <exec_depend>python3-scipy</exec_depend>
   <exec_depend>python3-yaml</exec_depend>
+  <exec_depend>python3-tqdm</exec_depend>
   <!-- rosbags (rosbag2 read/write without rclpy) has no rosdep key; it is installed by pip
        (setup.py install_requires). -->
 

@@ -97,6 +97,8 @@ def build_parser():
                    help="truth rate [Hz], must divide the IMU rate (default: the scenario's)")
     g.add_argument("--start-time", type=_float("--start-time"), default=0.0,
                    help="ROS time [s] of the scenario start (default 0)")
+    g.add_argument("--window-s", type=_positive_float("--window-s"), default=None,
+                   help=argparse.SUPPRESS)   # window length [s]; the bag is the same for any
 
     i = sub.add_parser("ins", help="run a strapdown INS on a bag's IMU data")
     i.add_argument("input", help="input bag")
@@ -149,27 +151,123 @@ def build_parser():
 
 # ----------------------------------------------------------------------------- generate
 
-def cmd_generate(args):
-    from trajgen_ros.core.generate import generate
-    from trajgen_ros.config import load_scenario
+def _open_stream(*args, **kwargs):
+    try:
+        from trajgen_ros.core.generate import open_stream
+    except ImportError:              # until the streaming generator lands
+        from trajgen_ros.apps._stream_shim import open_stream
+    return open_stream(*args, **kwargs)
+
+
+#: A progress bar shows once a command has run this long [s] (and only on a terminal).
+PROGRESS_DELAY_S = 3.0
+
+
+class _Progress:
+    """
+    A tqdm bar on stderr, made at the first update (when the total is known): shown on a
+    terminal only, and only once the command has run :data:`PROGRESS_DELAY_S`.  A context
+    manager (closes the bar, which leaves no line behind).
+    """
+
+    def __init__(self, desc, unit, t0):
+        self.desc, self.unit, self.t0, self.bar = desc, unit, t0, None
+
+    def __call__(self, n, total):
+        if self.bar is None:
+            from tqdm import tqdm
+            delay = max(0.0, PROGRESS_DELAY_S - (time.perf_counter() - self.t0))
+            self.bar = tqdm(total=total, unit=self.unit, desc=self.desc, file=sys.stderr,
+                            delay=delay, disable=not sys.stderr.isatty(), unit_scale=True,
+                            leave=False, dynamic_ncols=True)
+        self.bar.update(n)
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        if self.bar is not None:
+            self.bar.close()
+
+
+def generate_bag(scenario, output, *, storage="mcap", inversion="exact", ideal=False, seed=0,
+                 imu_rate_hz=None, truth_rate_hz=None, start_time=0.0, window_s=None,
+                 field="--output", progress=None):
+    """
+    Generate a scenario into a new bag, window by window (what ``trajgen generate`` runs).
+
+    The run is computed, encoded and written one window at a time, so memory does not grow
+    with the duration; the bag is the same, byte for byte, for every ``window_s``.
+
+    Parameters
+    ----------
+    scenario : Scenario
+    output : str or Path
+        The bag folder; must not exist (checked before any work).
+    storage : {"mcap", "sqlite3"}
+    inversion, ideal, seed, imu_rate_hz, truth_rate_hz
+        As ``core.generate.open_stream``.
+    start_time : float
+        ROS time [s] of t = 0.
+    window_s : float, optional
+        Window length [s]; None: one window per computation block.
+    field : str
+        Field name for errors about ``output``.
+    progress : callable, optional
+        ``progress(n, total)`` after each window is written: its number of IMU samples and
+        the run's.
+
+    Returns
+    -------
+    stream : GenerationStream
+    counts : dict topic -> int
+        Messages written per topic.
+    last_truth : NavStates
+        The truth samples of the last window (its last one is the final state).
+    """
     from trajgen_ros.io import bag, messages
+
+    bag.check_output_path(output, field)        # fail before the work, not after
+    stream = _open_stream(scenario, inversion=inversion, ideal=ideal, seed=seed,
+                          imu_rate_hz=imu_rate_hz, truth_rate_hz=truth_rate_hz)
+    counts = {}
+    last = {}
+
+    def windows():
+        for window in stream.windows(window_s):
+            topics = messages.encode_window(stream, window, start_time=start_time)
+            for tp in topics:
+                counts[tp.topic] = counts.get(tp.topic, 0) + len(tp)
+            if len(window.truth):
+                last["truth"] = window.truth
+            yield topics
+            topics = None                      # written: not held while the next is made
+            if progress is not None:
+                progress(len(window.imu), stream.n_imu)
+
+    bag.write_bag(output, windows(), storage=storage, field=field)
+    return stream, counts, last.get("truth")
+
+
+def cmd_generate(args):
+    from trajgen_ros.config import load_scenario
 
     t0 = time.perf_counter()
     sc = load_scenario(args.scenario)
-    bag.check_output_path(args.output, "--output")  # fail before the work, not after
-    gen = generate(sc, inversion=args.inversion, ideal=args.ideal, seed=args.seed,
-                   imu_rate_hz=args.imu_rate, truth_rate_hz=args.truth_rate)
-    topics = messages.encode_generated(gen, start_time=args.start_time)
-    bag.write_bag(args.output, topics, storage=args.storage, field="--output")
-    n = {tp.topic: len(tp) for tp in topics}
-    tr = gen.truth
-    print(f"scenario   {sc.name} ({gen.scenario.source or 'inline'})")
-    print(f"duration   {gen.trajectory.duration:.3f} s, {len(gen.trajectory.pieces)} pieces from "
-          f"{len(sc.segments)} segments")
-    print(f"imu        {len(gen.imu)} samples at {gen.scenario.imu_rate_hz:g} Hz, inversion "
-          f"{gen.inversion}, errors {'ideal' if gen.error_model.is_ideal else _describe(gen.error_model)}"
-          f", seed {gen.seed}")
-    print(f"truth      {len(tr)} samples at {gen.scenario.truth_rate_hz:g} Hz; final lat "
+    with _Progress("generate", "sample", t0) as progress:
+        stream, n, tr = generate_bag(sc, args.output, storage=args.storage,
+                                     inversion=args.inversion, ideal=args.ideal, seed=args.seed,
+                                     imu_rate_hz=args.imu_rate, truth_rate_hz=args.truth_rate,
+                                     start_time=args.start_time, window_s=args.window_s,
+                                     progress=progress)
+    print(f"scenario   {sc.name} ({stream.scenario.source or 'inline'})")
+    print(f"duration   {stream.trajectory.duration:.3f} s, {len(stream.trajectory.pieces)} pieces "
+          f"from {len(sc.segments)} segments")
+    print(f"imu        {stream.n_imu} samples at {stream.scenario.imu_rate_hz:g} Hz, inversion "
+          f"{stream.inversion}, errors "
+          f"{'ideal' if stream.error_model.is_ideal else _describe(stream.error_model)}"
+          f", seed {stream.seed}")
+    print(f"truth      {stream.n_truth} samples at {stream.scenario.truth_rate_hz:g} Hz; final lat "
           f"{math.degrees(tr.lat[-1]):.9f} deg, lon {math.degrees(tr.lon[-1]):.9f} deg, "
           f"h {tr.h[-1]:.4f} m, speed {float((tr.v_n[-1] ** 2).sum()) ** 0.5:.4f} m/s")
     print(f"bag        {args.output} ({args.storage}): " + ", ".join(f"{k} {v}" for k, v in n.items()))

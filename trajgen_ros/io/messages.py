@@ -280,21 +280,83 @@ def encode_metadata(origin, *, start_time=0.0, imu_dt=None, frames=Frames(), sce
                         np.array([info["start_time_ns"]], dtype=np.int64), [encode_string(text)])
 
 
+def _generated_metadata(scenario, origin, *, imu_dt, seed, inversion, error_model,
+                        start_time, frames):
+    """The ``/trajgen/metadata`` topic of a generation run (one message)."""
+    return encode_metadata(
+        origin, start_time=start_time, imu_dt=imu_dt, frames=frames, scenario=scenario.name,
+        seed=seed, inversion=inversion,
+        extra={"gravity_model": scenario.gravity_model, "earth_rate": bool(scenario.earth_rate),
+               "imu_rate_hz": scenario.imu_rate_hz, "truth_rate_hz": scenario.truth_rate_hz,
+               "ideal": bool(error_model.is_ideal)})
+
+
 def encode_generated(gen, *, start_time=0.0, frames=Frames()):
     """
     Every topic of a generation run (``core.generate.Generated``), encoded: the metadata, the
     truth and the IMU topics.  The one definition that ``trajgen generate`` and the generator
-    node share, so that offline and live messages are the same bytes.
+    node share, so that offline and live messages are the same bytes; :func:`encode_window`
+    is the same for one window of a stream.
     """
-    sc = gen.scenario
-    meta = encode_metadata(
-        gen.origin, start_time=start_time, imu_dt=gen.imu.dt, frames=frames, scenario=sc.name,
-        seed=gen.seed, inversion=gen.inversion,
-        extra={"gravity_model": sc.gravity_model, "earth_rate": bool(sc.earth_rate),
-               "imu_rate_hz": sc.imu_rate_hz, "truth_rate_hz": sc.truth_rate_hz,
-               "ideal": bool(gen.error_model.is_ideal)})
+    meta = _generated_metadata(gen.scenario, gen.origin, imu_dt=gen.imu.dt, seed=gen.seed,
+                               inversion=gen.inversion, error_model=gen.error_model,
+                               start_time=start_time, frames=frames)
     return ([meta] + encode_truth(gen.truth, gen.origin, start_time=start_time, frames=frames)
             + encode_imu(gen.imu, start_time=start_time, frames=frames))
+
+
+def encode_window(stream, window, *, start_time=0.0, frames=Frames()):
+    """
+    The topics of one window of a generation stream (``core.generate.GenerationStream``):
+    the same list as :func:`encode_generated` -- metadata, truth, IMU -- with the metadata
+    message in window 0 only (an empty metadata topic in the others, so that every window
+    lists the same topics in the same order).
+
+    The windows of a stream, each encoded and merged by :func:`time_order`, concatenate to
+    the messages of :func:`encode_generated` of the whole run, in its time order, byte for
+    byte (windows are half-open in time; equal stamps fall in one window).
+
+    Parameters
+    ----------
+    stream : GenerationStream
+        Supplies the scenario, Origin, IMU period, seed, inversion and error model.
+    window : Window
+        ``window.truth`` (NavStates) and ``window.imu`` (ImuSamples) of this window.
+    start_time : float or Fraction
+        ROS time [s] of t = 0.
+    frames : Frames
+
+    Returns
+    -------
+    list of EncodedTopic
+    """
+    if window.index == 0:
+        meta = _generated_metadata(stream.scenario, stream.origin, imu_dt=stream.dt,
+                                   seed=stream.seed, inversion=stream.inversion,
+                                   error_model=stream.error_model, start_time=start_time,
+                                   frames=frames)
+    else:
+        meta = EncodedTopic(TOPIC_METADATA, STRING, np.zeros(0, dtype=np.int64), [])
+    return ([meta] + encode_truth(window.truth, stream.origin, start_time=start_time,
+                                  frames=frames)
+            + encode_imu(window.imu, start_time=start_time, frames=frames))
+
+
+def encode_windows(stream, windows=None, *, start_time=0.0, frames=Frames()):
+    """
+    :func:`encode_window` of each window: an iterator of lists of EncodedTopic, what
+    ``io.writer.write_bag`` writes window by window.
+
+    Parameters
+    ----------
+    stream : GenerationStream
+    windows : iterable of Window, optional
+        Default ``stream.windows()`` (one window per computation block).
+    start_time : float or Fraction
+    frames : Frames
+    """
+    for window in (stream.windows() if windows is None else windows):
+        yield encode_window(stream, window, start_time=start_time, frames=frames)
 
 
 def time_order(topics):

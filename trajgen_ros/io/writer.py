@@ -8,6 +8,7 @@ A path that exists is never overwritten: it is an :class:`InputError`.
 """
 
 import errno
+import itertools
 import math
 import os
 import shutil
@@ -447,18 +448,68 @@ class BagWriter:
         self.close()
 
 
+def _windows(topics):
+    """The windows of ``write_bag``'s argument: a flat iterable of EncodedTopic is one
+    window, anything else an iterable of windows (peeked without consuming an iterator)."""
+    it = iter(topics)
+    first = next(it, None)
+    if first is None:
+        return iter(())
+    if isinstance(first, m.EncodedTopic):
+        return iter([itertools.chain([first], it)])
+    return itertools.chain([first], it)
+
+
+def _write_window(writer, window, types, qos, depth):
+    """Add the new topics of one window, then write its messages in time order."""
+    window = list(window)
+    seen = set()
+    for enc in window:
+        name = _abs(enc.topic)
+        if name in seen:
+            raise InputError("topics", "topic given twice", enc.topic)
+        seen.add(name)
+        if len(enc.timestamps) != len(enc.data):
+            raise InputError("topics", f"{enc.topic} has {len(enc.timestamps)} timestamps for "
+                             f"{len(enc.data)} messages", show_value=False)
+        if types.setdefault(name, enc.msgtype) != enc.msgtype:
+            raise InputError("topics", f"{enc.topic} changes type from {types[name]}",
+                             enc.msgtype)
+        if name not in writer._connections:
+            writer.add_topic(enc.topic, enc.msgtype, qos=qos.get(name), depth=depth)
+    if not window:
+        return
+    stamps, which, index = m.time_order(window)
+    conns = [writer._connections[_abs(e.topic)] for e in window]
+    datas = [e.data for e in window]
+    write = writer._writer.write
+    # plain Python lists: numpy scalar indexing per message costs more than the write
+    for i, j, st in zip(which.tolist(), index.tolist(), stamps.tolist()):
+        write(conns[i], st, datas[i][j])
+    for e in window:
+        writer.counts[_abs(e.topic)] += len(e)
+
+
 def write_bag(path, topics, *, storage="mcap", qos=None, depth=DEFAULT_QOS_DEPTH,
               field="output"):
     """
-    Write encoded topics into a new rosbag2, messages interleaved in time order.
+    Write encoded topics into a new rosbag2, messages interleaved in time order -- in one go,
+    or window by window.
 
     Parameters
     ----------
     path : str or Path
         The bag folder; must not exist.
-    topics : iterable of EncodedTopic
-        From the ``encode_*`` functions of :mod:`trajgen_ros.io.messages`.  Messages with equal
-        timestamps keep the order of ``topics`` and then their own order.
+    topics : iterable of EncodedTopic, or iterable of windows (each an iterable of EncodedTopic)
+        From the ``encode_*`` functions of :mod:`trajgen_ros.io.messages` (a window: e.g.
+        ``messages.encode_window``).  Each window's messages are written in
+        ``messages.time_order`` before the next window is taken, so a generator of windows
+        is written holding one window in memory.  Messages with equal timestamps keep the
+        order of the window's topics and then their own order.  The topics of the first
+        window (with or without messages in it) are added first, in their order; a topic
+        first listed by a later window is added then.  Windows that are consecutive in time
+        (every stamp of a window >= every stamp of the one before) give the same bag, byte for
+        byte, as their topics concatenated into one window.
     storage : {"mcap", "sqlite3"}
     qos : mapping topic -> sequence of Qos, optional
         Offered QoS overrides; other topics get :func:`default_qos`.
@@ -471,32 +522,21 @@ def write_bag(path, topics, *, storage="mcap", qos=None, depth=DEFAULT_QOS_DEPTH
     -------
     pathlib.Path
         The bag folder.
+
+    Raises
+    ------
+    InputError
+        A topic given twice in one window, with another type than before, or with a number
+        of timestamps other than its number of messages; ``path`` exists.  The folder is removed on any error (also one
+        raised by the producer of the windows).
     """
-    topics = list(topics)
     qos = {_abs(k): v for k, v in dict(qos or {}).items()}
-    seen = set()
-    for enc in topics:
-        if _abs(enc.topic) in seen:
-            raise InputError("topics", "topic given twice", enc.topic)
-        seen.add(_abs(enc.topic))
-        if len(enc.timestamps) != len(enc.data):
-            raise InputError("topics", f"{enc.topic} has {len(enc.timestamps)} timestamps for "
-                             f"{len(enc.data)} messages", show_value=False)
     writer = BagWriter(path, storage=storage, field=field).open()
+    types = {}
     try:
-        for enc in topics:
-            writer.add_topic(enc.topic, enc.msgtype, qos=qos.get(_abs(enc.topic)), depth=depth)
-        if topics:
-            stamps, which, index = m.time_order(topics)
-            conns = [writer._connections[_abs(e.topic)] for e in topics]
-            datas = [e.data for e in topics]
-            raw = writer._writer
-            write = raw.write
-            # plain Python lists: numpy scalar indexing per message costs more than the write
-            for i, j, st in zip(which.tolist(), index.tolist(), stamps.tolist()):
-                write(conns[i], st, datas[i][j])
-            for e in topics:
-                writer.counts[_abs(e.topic)] = len(e)
+        for window in _windows(topics):
+            _write_window(writer, window, types, qos, depth)
+            window = None            # not held while the producer makes the next one
         writer.close()
     except BaseException:
         raw, writer._writer, writer._closed = writer._writer, None, True
@@ -506,5 +546,3 @@ def write_bag(path, topics, *, storage="mcap", qos=None, depth=DEFAULT_QOS_DEPTH
         shutil.rmtree(writer.path, ignore_errors=True)   # the folder is ours: it did not exist
         raise
     return writer.path
-
-
