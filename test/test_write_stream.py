@@ -112,6 +112,61 @@ def test_cli_window_option_gives_the_same_bag(tmp_path, stateful, capsys):
     assert "--window-s" in capsys.readouterr().err
 
 
+def test_batched_mcap_writing_equals_rosbags_message_loop(tmp_path, stateful, monkeypatch):
+    # write_bag packs an mcap window as arrays (io.mcap_batch); rosbags' own Writer.write per
+    # message is the reference, byte for byte: a run of several 1 MiB chunks in windows, and
+    # messages of many lengths with a topic that starts late (its schema and channel records
+    # land inside a chunk that already holds messages)
+    from trajgen_ros.io import mcap_batch
+    gen = generate(stateful, seed=1)
+    topics = messages.encode_generated(gen)
+    assert sum(len(d) for tp in topics for d in tp.data) > 4 * mcap_batch.CHUNK_BYTES
+    rng = np.random.default_rng(5)
+    late = EncodedTopic("/late", messages.STRING, np.sort(rng.integers(4e10, 8e10, 3000)),
+                        [messages.encode_string("x" * int(n))
+                         for n in rng.integers(0, 3000, 3000)])
+    cut = 4 * 10 ** 10
+
+    def windows(items):
+        return [[EncodedTopic(tp.topic, tp.msgtype, tp.timestamps[sel], [tp.data[i] for i in
+                                                                         np.flatnonzero(sel)])
+                 for tp in items for sel in [(tp.timestamps < cut) == first]]
+                for first in (True, False)]
+    cases = {"run": [topics], "windows": windows(topics + [late])}
+    for name, wins in cases.items():
+        batched = bag.write_bag(tmp_path / "batched" / name, wins)
+        with monkeypatch.context() as mp:
+            mp.setattr(mcap_batch, "supports", lambda writer: False)
+            loop = bag.write_bag(tmp_path / "loop" / name, wins)
+        assert _files(batched) == _files(loop), name
+    conns, msgs = _read(tmp_path / "batched" / "windows")
+    assert conns[-1] == "/late" and sum(t == "/late" for t, _, _ in msgs) == 3000
+
+
+@pytest.mark.parametrize("over", [0, 1])
+def test_batched_mcap_chunk_closes_where_rosbags_closes(tmp_path, monkeypatch, over):
+    # rosbags closes a chunk once it holds MORE than CHUNK_BYTES after a message: a message
+    # ending exactly at the limit keeps the chunk open, one byte more closes it
+    from trajgen_ros.io import mcap_batch
+    from trajgen_ros.io.writer import BagWriter
+    probe = BagWriter(tmp_path / "probe").open()
+    probe.add_topic("/s", messages.STRING)
+    start = probe._writer.storage.chunk.bio.tell()      # schema and channel records
+    probe.close()
+    first = mcap_batch.CHUNK_BYTES + over - start - 31  # record = 31 bytes + data
+    data = [bytes([7]) * first, b"ab", b"c" * 500_000, b"", b"d" * 2_000_000, b"e"]
+    topic = EncodedTopic("/s", messages.STRING, np.arange(1, 7, dtype=np.int64) * 10, data)
+    wins = [[topic], [EncodedTopic("/s", messages.STRING, np.array([99], dtype=np.int64),
+                                   [b"f" * 600_000])]]
+    batched = bag.write_bag(tmp_path / "batched" / "bag", wins)
+    with monkeypatch.context() as mp:
+        mp.setattr(mcap_batch, "supports", lambda writer: False)
+        loop = bag.write_bag(tmp_path / "loop" / "bag", wins)
+    assert _files(batched) == _files(loop)
+    with Reader(batched) as r:
+        assert [bytes(d) for _, _, d in r.messages()] == data + [b"f" * 600_000]
+
+
 # --- write_bag of windows -----------------------------------------------------------------
 
 def _topic(name, stamps, tag):

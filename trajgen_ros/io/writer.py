@@ -19,9 +19,11 @@ from collections import defaultdict
 from contextlib import suppress
 from io import BytesIO
 
+import numpy as np
 from rosbags.rosbag2 import Writer
 
 from trajgen_ros.core.validation import InputError, ProgrammingError
+from trajgen_ros.io import mcap_batch
 from trajgen_ros.io import messages as m
 from trajgen_ros.io.bagfiles import *  # noqa: F401,F403
 from trajgen_ros.io.bagfiles import (_NothingFlushed, _abs, _close_as_distro, _metadata_text,
@@ -481,11 +483,21 @@ def _write_window(writer, window, types, qos, depth):
         return
     stamps, which, index = m.time_order(window)
     conns = [writer._connections[_abs(e.topic)] for e in window]
-    datas = [e.data for e in window]
-    write = writer._writer.write
-    # plain Python lists: numpy scalar indexing per message costs more than the write
-    for i, j, st in zip(which.tolist(), index.tolist(), stamps.tolist()):
-        write(conns[i], st, datas[i][j])
+    raw = writer._writer
+    if mcap_batch.supports(raw):
+        # the window's messages in time order, gathered without a Python loop per message
+        flat = list(itertools.chain.from_iterable(e.data for e in window))
+        first = np.cumsum([0] + [len(e) for e in window[:-1]])
+        data = list(map(flat.__getitem__, (first[which] + index).tolist()))
+        del flat
+        ids = np.array([c.id for c in conns], dtype=np.int64)[which]
+        mcap_batch.write_batch(raw, ids, stamps, data)
+    else:
+        datas = [e.data for e in window]
+        write = raw.write
+        # plain Python lists: numpy scalar indexing per message costs more than the write
+        for i, j, st in zip(which.tolist(), index.tolist(), stamps.tolist()):
+            write(conns[i], st, datas[i][j])
     for e in window:
         writer.counts[_abs(e.topic)] += len(e)
 
