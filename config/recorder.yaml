@@ -10,3 +10,5 @@ recorder:
     stop_when_publishers_gone: true   # close the bag and exit 0 once every publisher of the topics has left (after one was seen) and end_quiet_s passed without a message; default: true
     end_quiet_s: 0.5              # [s] quiet time before closing after the publishers left, 0 .. 3600; default: 0.5
     flush_interval_s: 1.0         # [s] the most a crash (SIGKILL, power loss) loses: every flush_interval_s / 2 the chunk / transaction is closed, the file synced and metadata.yaml rewritten; `trajgen reindex BAG` completes a killed bag; 0 < .. <= 3600; default: 1.0
+    max_bag_duration_s: 0.0       # [s] split the bag into files of at most this span of receive times (rosbag2 --max-bag-duration); 0 = no split by duration; 0 .. 1e9; default: 0.0
+    max_bag_size_mb: 0.0          # [MB] split the bag into files of about this size (10^6 bytes; rosbag2 --max-bag-size); 0 = no split by size; 0 .. 1e9; default: 0.0

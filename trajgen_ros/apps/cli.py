@@ -97,6 +97,11 @@ def build_parser():
                    help="truth rate [Hz], must divide the IMU rate (default: the scenario's)")
     g.add_argument("--start-time", type=_float("--start-time"), default=0.0,
                    help="ROS time [s] of the scenario start (default 0)")
+    g.add_argument("--split-duration-s", type=_positive_float("--split-duration-s"), default=None,
+                   help="split the bag into files of at most this span [s] (one metadata.yaml "
+                        "lists them)")
+    g.add_argument("--split-size-mb", type=_positive_float("--split-size-mb"), default=None,
+                   help="split the bag into files of about this size [MB]")
     g.add_argument("--window-s", type=_positive_float("--window-s"), default=None,
                    help=argparse.SUPPRESS)   # window length [s]; the bag is the same for any
 
@@ -192,7 +197,7 @@ class _Progress:
 
 def generate_bag(scenario, output, *, storage="mcap", inversion="exact", ideal=False, seed=0,
                  imu_rate_hz=None, truth_rate_hz=None, start_time=0.0, window_s=None,
-                 field="--output", progress=None):
+                 split_duration_s=None, split_size_mb=None, field="--output", progress=None):
     """
     Generate a scenario into a new bag, window by window (what ``trajgen generate`` runs).
 
@@ -211,6 +216,9 @@ def generate_bag(scenario, output, *, storage="mcap", inversion="exact", ideal=F
         ROS time [s] of t = 0.
     window_s : float, optional
         Window length [s]; None: one window per computation block.
+    split_duration_s, split_size_mb : float, optional
+        Split the bag into files of at most this span [s] / about this size [MB]
+        (``io.writer.BagWriter``, "Splitting").
     field : str
         Field name for errors about ``output``.
     progress : callable, optional
@@ -245,7 +253,8 @@ def generate_bag(scenario, output, *, storage="mcap", inversion="exact", ideal=F
             if progress is not None:
                 progress(len(window.imu), stream.n_imu)
 
-    bag.write_bag(output, windows(), storage=storage, field=field)
+    bag.write_bag(output, windows(), storage=storage, field=field,
+                  max_bag_duration_s=split_duration_s, max_bag_size_mb=split_size_mb)
     return stream, counts, last.get("truth")
 
 
@@ -259,7 +268,8 @@ def cmd_generate(args):
                                      inversion=args.inversion, ideal=args.ideal, seed=args.seed,
                                      imu_rate_hz=args.imu_rate, truth_rate_hz=args.truth_rate,
                                      start_time=args.start_time, window_s=args.window_s,
-                                     progress=progress)
+                                     split_duration_s=args.split_duration_s,
+                                     split_size_mb=args.split_size_mb, progress=progress)
     print(f"scenario   {sc.name} ({stream.scenario.source or 'inline'})")
     print(f"duration   {stream.trajectory.duration:.3f} s, {len(stream.trajectory.pieces)} pieces "
           f"from {len(sc.segments)} segments")
@@ -271,6 +281,11 @@ def cmd_generate(args):
           f"{math.degrees(tr.lat[-1]):.9f} deg, lon {math.degrees(tr.lon[-1]):.9f} deg, "
           f"h {tr.h[-1]:.4f} m, speed {float((tr.v_n[-1] ** 2).sum()) ** 0.5:.4f} m/s")
     print(f"bag        {args.output} ({args.storage}): " + ", ".join(f"{k} {v}" for k, v in n.items()))
+    if args.split_duration_s or args.split_size_mb:
+        from pathlib import Path
+        files = sorted(p.name for p in Path(args.output).iterdir() if p.suffix in (".mcap", ".db3"))
+        print(f"files      {len(files)}: {files[0]} ... {files[-1]}" if len(files) > 1
+              else f"files      1: {files[0]}")
     print(f"time       {time.perf_counter() - t0:.2f} s")
     return 0
 

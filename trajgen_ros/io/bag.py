@@ -38,9 +38,10 @@ from trajgen_ros.core.samples import ImuSamples, NavStates, Origin
 from trajgen_ros.core.validation import InputError
 from trajgen_ros.io import messages as m
 from trajgen_ros.io.recover import recover as _recover
-from trajgen_ros.io.recover import storage_file
+from trajgen_ros.io.recover import storage_file, storage_files  # noqa: F401 (re-exported)
 from trajgen_ros.io.bagfiles import *  # noqa: F401,F403 (re-exported: one import for users)
-from trajgen_ros.io.bagfiles import (_abs, _close_as_distro, _one_line, READ_ERRORS,
+from trajgen_ros.io.bagfiles import (_abs, _close_as_distro, _merged_metadata, _one_line,
+                                     _replace_atomically, READ_ERRORS,
                                      RESERVE_NAME, LOG)
 from trajgen_ros.io.writer import BagWriter, write_bag  # noqa: F401 (re-exported)
 
@@ -66,7 +67,7 @@ def _open_reader(path, field):
     if not path.exists():
         raise InputError(field, "no such bag", str(path))
     if path.is_dir() and not (path / "metadata.yaml").is_file():
-        storage_file(path, field)            # an error unless a storage file is there
+        storage_files(path, field)           # an error unless a storage file is there
         return path, None
     if path.is_dir() and any(path.glob("*.db3-journal")):
         return path, None                    # an unfinished sqlite3 transaction
@@ -406,13 +407,42 @@ class ReindexResult:
     recovery: object
 
 
+def _rewrite_file(bag, tmp_root, digests):
+    """Rewrite one recovered storage file complete into ``tmp_root/<stem>/`` (the file and
+    its one-file metadata.yaml); returns the message count by topic."""
+    stem = bag.file.stem
+    writer = Writer(tmp_root / stem, version=BAG_VERSION, storage_plugin=STORAGES[bag.storage])
+    writer.open()
+    conns, counts = {}, {}
+    ts = typestore()
+    for tid, t in sorted(bag.topics.items()):
+        digest = t.digest or digests.get(t.topic)
+        if not digest and t.msgtype in ts.types:
+            digest = ts.hash_rihs01(t.msgtype)
+        if not t.msgdef and t.msgtype in ts.types:
+            kw = dict(typestore=ts)
+        else:
+            kw = dict(msgdef=t.msgdef, rihs01=digest or "RIHS01_unknown")
+        conns[tid] = writer.add_connection(t.topic, t.msgtype,
+                                           serialization_format=t.serialization_format,
+                                           offered_qos_profiles=t.qos, **kw)
+        counts[t.topic] = 0
+    for t, stamp, data in bag.messages():
+        writer.write(conns[t.id], stamp, data)
+        counts[t.topic] += 1
+    _close_as_distro(writer, tmp_root / stem)
+    return counts
+
+
 def reindex(path, *, field="BAG"):
     """
     Rebuild a bag from what is on disk (``ros2 bag reindex``): a complete storage file (mcap
     summary and footer / sqlite3 metadata table) and ``metadata.yaml``, in place.
 
     The bag is rewritten into a temporary folder inside it and then moved over the old
-    files, so an interrupted reindex leaves the old bag as it was.
+    files, so an interrupted reindex leaves the old bag as it was.  A split bag (files
+    ``<name>_0.<ext>``, ``<name>_1.<ext>``, ...) is rebuilt file by file, each complete on its
+    own, and ``metadata.yaml`` lists them all.
 
     Parameters
     ----------
@@ -429,39 +459,28 @@ def reindex(path, *, field="BAG"):
     if not folder.is_dir():
         raise InputError(field, "must be a bag folder", str(folder))
     bag = _recover(folder, field=field)
+    parts = getattr(bag, "parts", None) or [bag]       # a split bag: file by file
     tmp_root = folder / ".trajgen_reindex"
     shutil.rmtree(tmp_root, ignore_errors=True)
     tmp_root.mkdir()
     try:
         digests = _old_digests(folder)
-        stem = bag.file.stem
-        plugin = STORAGES[bag.storage]
-        writer = Writer(tmp_root / stem, version=BAG_VERSION, storage_plugin=plugin)
-        writer.open()
-        conns, counts = {}, {}
-        ts = typestore()
-        for tid, t in sorted(bag.topics.items()):
-            digest = t.digest or digests.get(t.topic)
-            if not digest and t.msgtype in ts.types:
-                digest = ts.hash_rihs01(t.msgtype)
-            if not t.msgdef and t.msgtype in ts.types:
-                kw = dict(typestore=ts)
-            else:
-                kw = dict(msgdef=t.msgdef, rihs01=digest or "RIHS01_unknown")
-            conns[tid] = writer.add_connection(t.topic, t.msgtype,
-                                               serialization_format=t.serialization_format,
-                                               offered_qos_profiles=t.qos, **kw)
-            counts[t.topic] = 0
-        for t, stamp, data in bag.messages():
-            writer.write(conns[t.id], stamp, data)
-            counts[t.topic] += 1
-        _close_as_distro(writer, tmp_root / stem)
-        new_file = tmp_root / stem / bag.file.name
-        journal = bag.file.with_name(bag.file.name + "-journal")
-        with suppress(FileNotFoundError):
-            journal.unlink()                    # never applied to the new database
-        os.replace(new_file, bag.file)
-        os.replace(tmp_root / stem / "metadata.yaml", folder / "metadata.yaml")
+        counts = {}
+        for part in parts:
+            for topic, n in _rewrite_file(part, tmp_root, digests).items():
+                counts[topic] = counts.get(topic, 0) + n
+        metas = []
+        for part in parts:                     # every file rewritten: now replace the old
+            stem = part.file.stem
+            journal = part.file.with_name(part.file.name + "-journal")
+            with suppress(FileNotFoundError):
+                journal.unlink()                # never applied to the new database
+            os.replace(tmp_root / stem / part.file.name, part.file)
+            metas.append((tmp_root / stem / "metadata.yaml").read_text(encoding="utf-8"))
+        if len(parts) == 1:
+            os.replace(tmp_root / parts[0].file.stem / "metadata.yaml", folder / "metadata.yaml")
+        else:
+            _replace_atomically(folder / "metadata.yaml", _merged_metadata(metas))
         with suppress(FileNotFoundError):
             (folder / RESERVE_NAME).unlink()
     except InputError:

@@ -224,22 +224,36 @@ def _metadata_as_distro(path):
     _replace_atomically(meta, _as_distro(meta.read_text(encoding="utf-8")))
 
 
-def _metadata_text(writer, cache):
+def _file_info(writer):
+    """What ``metadata.yaml`` says of one storage file of an open rosbags ``Writer``: its
+    name, first and last stamp [ns], message count and counts by topic."""
+    return {"path": writer.storage.path.name, "start": writer.min_timestamp,
+            "end": writer.max_timestamp, "count": sum(writer.counts.values()),
+            "topics": {c.topic: writer.counts[c.id] for c in writer.connections}}
+
+
+def _metadata_text(writer, cache, previous=(), *, current=True):
     """
     ``metadata.yaml`` of an open rosbags ``Writer`` with the counts so far: the structure
     rosbags' own close writes (rosbag2 format 9, keys sorted), dumped with libyaml; each
     topic's constant part is dumped once into ``cache`` (rosbags' pure-Python dump costs a
     large share of a recorder's time at every flush).
+
+    ``previous``: the :func:`_file_info` of the files of a split bag written before the
+    writer's file (same topics, same connection ids); the metadata then lists every file
+    (``relative_file_paths``, ``files`` with each one's start, duration and count) and the
+    totals over them, as rosbag2 writes a split bag.  ``current`` False: the writer's file is
+    closed and already among ``previous``.
     """
     import yaml
     from rosbags.interfaces import ConnectionExtRosbag2
     from rosbags.rosbag2.metadata import dump_qos_v9
     dumper = getattr(yaml, "CSafeDumper", yaml.SafeDumper)
     conns = [c for c in writer.connections if isinstance(c.ext, ConnectionExtRosbag2)]
-    count = sum(writer.counts.values())
-    start = writer.min_timestamp
-    duration = max(0, writer.max_timestamp - writer.min_timestamp)
-    name = writer.storage.path.name
+    files = list(previous) + ([_file_info(writer)] if current else [])
+    count = sum(f["count"] for f in files)
+    start = min(f["start"] for f in files)
+    duration = max(0, max(f["end"] for f in files) - start)
     topics = []
     for c in conns:
         if c.id not in cache:
@@ -247,25 +261,63 @@ def _metadata_text(writer, cache):
                            "serialization_format": c.ext.serialization_format,
                            "offered_qos_profiles": dump_qos_v9(c.ext.offered_qos_profiles),
                            "type_description_hash": c.digest}
-        topics.append({"topic_metadata": cache[c.id], "message_count": writer.counts[c.id]})
+        topics.append({"topic_metadata": cache[c.id],
+                       "message_count": sum(f["topics"].get(c.topic, 0) for f in files)})
     info = {
         "version": writer.version, "storage_identifier": writer.storage_plugin.name.lower(),
-        "relative_file_paths": [name], "duration": {"nanoseconds": duration},
+        "relative_file_paths": [f["path"] for f in files],
+        "duration": {"nanoseconds": duration},
         "starting_time": {"nanoseconds_since_epoch": start}, "message_count": count,
         "topics_with_message_count": topics, "compression_format": "", "compression_mode": "",
-        "files": [{"path": name, "starting_time": {"nanoseconds_since_epoch": start},
-                   "duration": {"nanoseconds": duration}, "message_count": count}],
+        "files": [{"path": f["path"], "starting_time": {"nanoseconds_since_epoch": f["start"]},
+                   "duration": {"nanoseconds": max(0, f["end"] - f["start"])},
+                   "message_count": f["count"]} for f in files],
         "custom_data": writer.custom_data or None, "ros_distro": ROS_DISTRO,
     }
     return yaml.dump({"rosbag2_bagfile_information": info}, Dumper=dumper,
                      default_flow_style=False, sort_keys=True)
 
 
+def _merged_metadata(texts):
+    """
+    One ``metadata.yaml`` text for a split bag from the ``metadata.yaml`` texts of its files
+    (each a one-file bag, in order): every file listed, topics merged by name (counts summed,
+    in the order they first appear), totals over the files.
+    """
+    import yaml
+    dumper = getattr(yaml, "CSafeDumper", yaml.SafeDumper)
+    infos = [yaml.safe_load(t)["rosbag2_bagfile_information"] for t in texts]
+    out = dict(infos[0])
+    topics = {}
+    files = []
+    for info in infos:
+        for entry in info["topics_with_message_count"]:
+            name = entry["topic_metadata"]["name"]
+            if name in topics:
+                topics[name]["message_count"] += entry["message_count"]
+            else:
+                topics[name] = {"topic_metadata": entry["topic_metadata"],
+                                "message_count": entry["message_count"]}
+        files.extend(info["files"])
+    used = [f for f in files if f["message_count"]] or files
+    start = min(f["starting_time"]["nanoseconds_since_epoch"] for f in used)
+    end = max(f["starting_time"]["nanoseconds_since_epoch"] + f["duration"]["nanoseconds"]
+              for f in used)
+    out.update(relative_file_paths=[p for info in infos for p in info["relative_file_paths"]],
+               files=files, topics_with_message_count=list(topics.values()),
+               message_count=sum(f["message_count"] for f in files),
+               starting_time={"nanoseconds_since_epoch": start},
+               duration={"nanoseconds": max(0, end - start)}, ros_distro=ROS_DISTRO)
+    return yaml.dump({"rosbag2_bagfile_information": out}, Dumper=dumper,
+                     default_flow_style=False, sort_keys=True)
+
+
 def _close_as_distro(writer, path):
     """
     Close a rosbags ``Writer`` so that the bag names :data:`ROS_DISTRO` where rosbags writes
-    its own name: in ``metadata.yaml``, the metadata the storage file embeds (mcap's
-    ``rosbag2`` metadata record, sqlite3's ``metadata`` table) and sqlite3's ``schema`` table.
+    its own name: in ``metadata.yaml`` (of the bag folder ``path``; None: left as rosbags
+    wrote it), the metadata the storage file embeds (mcap's ``rosbag2`` metadata record,
+    sqlite3's ``metadata`` table) and sqlite3's ``schema`` table.
     """
     storage = getattr(writer, "storage", None)
     close = getattr(storage, "close", None)
@@ -278,8 +330,9 @@ def _close_as_distro(writer, path):
             _sync_file(storage.path)         # on disk before metadata.yaml names its counts
         storage.close = close_as_distro
     writer.close()
-    with suppress(OSError):
-        _metadata_as_distro(path)
+    if path is not None:
+        with suppress(OSError):
+            _metadata_as_distro(path)
 
 
 #: Name of the disk-space reserve a recording :class:`BagWriter` keeps in its bag folder

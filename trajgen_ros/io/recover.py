@@ -14,6 +14,8 @@ complete storage file with its summary / metadata table, and ``metadata.yaml``).
 scan reads the file into memory.
 """
 
+import dataclasses
+import re
 import shutil
 import sqlite3
 import struct
@@ -132,6 +134,51 @@ class RecoveredBag:
         """Remove a private copy (sqlite3 rollback)."""
         if self._db is not None and self._db.parent.name.startswith("trajgen_recover_"):
             shutil.rmtree(self._db.parent, ignore_errors=True)
+
+
+@dataclass
+class RecoveredSplitBag:
+    """
+    The files of a split bag (``<name>_0.<ext>``, ``<name>_1.<ext>``, ...), each recovered on
+    its own (``parts``, in order), read as one bag: ``topics`` merged by name and type (ids
+    renumbered), ``messages`` file after file, ``recovery`` the sums over the files (``file``
+    the folder).
+    """
+
+    folder: Path
+    parts: list
+
+    def __post_init__(self):
+        self.storage = self.parts[0].storage
+        self.file = self.folder
+        self.topics = {}
+        self._ids = []
+        by_key = {}
+        for part in self.parts:
+            ids = {}
+            for tid, t in sorted(part.topics.items()):
+                key = (t.topic, t.msgtype)
+                if key not in by_key:
+                    by_key[key] = dataclasses.replace(t, id=len(by_key) + 1)
+                    self.topics[by_key[key].id] = by_key[key]
+                ids[tid] = by_key[key]
+            self._ids.append(ids)
+        recs = [p.recovery for p in self.parts]
+        self.recovery = Recovery(self.folder, self.storage, sum(r.size_bytes for r in recs),
+                                 sum(r.skipped_bytes for r in recs),
+                                 sum(r.skipped_messages for r in recs),
+                                 sum(r.messages for r in recs))
+
+    def messages(self):
+        """Yield ``(RecoveredTopic, timestamp_ns, bytes)``, file after file."""
+        for part, ids in zip(self.parts, self._ids):
+            for t, ts, data in part.messages():
+                yield ids[t.id], ts, data
+
+    def close(self):
+        """Close every part."""
+        for part in self.parts:
+            part.close()
 
 
 # --- mcap ------------------------------------------------------------------------------
@@ -384,6 +431,40 @@ def storage_file(path, field="bag"):
     return files[0]
 
 
+_SPLIT_STEM = re.compile(r"^(?P<name>.+)_(?P<index>[0-9]+)$")
+
+
+def storage_files(path, field="bag"):
+    """
+    The storage files of a bag folder, in order: its one ``*.mcap`` / ``*.db3`` file (as
+    :func:`storage_file`), or the files of a split bag -- ``<name>_0.<ext>``,
+    ``<name>_1.<ext>``, ... with no index missing.
+
+    Raises
+    ------
+    InputError
+        As :func:`storage_file`: no such path, no storage file, or several that are not the
+        files of one split bag.
+    """
+    path = Path(path)
+    if path.is_dir():
+        files = [p for p in path.iterdir() if p.suffix in (".mcap", ".db3") and p.is_file()]
+        if len(files) > 1 and len({p.suffix for p in files}) == 1:
+            named = [(_SPLIT_STEM.match(p.stem), p) for p in files]
+            if all(mt for mt, _ in named) and len({mt["name"] for mt, _ in named}) == 1:
+                ordered = sorted((int(mt["index"]), p) for mt, p in named)
+                if [i for i, _ in ordered] == list(range(len(ordered))):
+                    return [p for _, p in ordered]
+    return [storage_file(path, field)]
+
+
+def _recover_file(file):
+    if file.suffix == ".mcap":
+        schemas, channels, chunks, rec = _scan_mcap(file)
+        return RecoveredBag(file, "mcap", channels, rec, chunks)
+    return _recover_sqlite(file)
+
+
 def recover(path, *, field="bag"):
     """
     Read what is on disk of a bag, however it ended.
@@ -397,23 +478,29 @@ def recover(path, *, field="bag"):
 
     Returns
     -------
-    RecoveredBag
-        Call ``close()`` when done (it removes a private copy).
+    RecoveredBag or RecoveredSplitBag
+        Call ``close()`` when done (it removes a private copy).  A split bag (several files,
+        :func:`storage_files`) is a RecoveredSplitBag of one RecoveredBag per file.
 
     Raises
     ------
     InputError
         Not a bag, or nothing readable (a file that is not mcap / sqlite3).
     """
-    file = storage_file(path, field)
+    files = storage_files(path, field)
+    parts = []
+    file = files[0]
     try:
-        if file.suffix == ".mcap":
-            schemas, channels, chunks, rec = _scan_mcap(file)
-            return RecoveredBag(file, "mcap", channels, rec, chunks)
-        return _recover_sqlite(file)
+        for file in files:
+            parts.append(_recover_file(file))
+        return parts[0] if len(files) == 1 else RecoveredSplitBag(Path(path), parts)
     except InputError as err:
+        for part in parts:
+            part.close()
         raise InputError(field, err.message if hasattr(err, "message") else str(err),
                          str(file)) from None
     except (OSError, sqlite3.Error) as err:
+        for part in parts:
+            part.close()
         raise InputError(field, "not a readable rosbag2 bag (" + type(err).__name__ + ": "
                          + " ".join(str(err).split()) + ")", str(file)) from None

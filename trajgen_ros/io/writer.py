@@ -26,8 +26,20 @@ from trajgen_ros.core.validation import InputError, ProgrammingError
 from trajgen_ros.io import mcap_batch
 from trajgen_ros.io import messages as m
 from trajgen_ros.io.bagfiles import *  # noqa: F401,F403
-from trajgen_ros.io.bagfiles import (_NothingFlushed, _abs, _close_as_distro, _metadata_text,
-                                     _one_line, _replace_atomically, _storage)
+from trajgen_ros.io.bagfiles import (_NothingFlushed, _abs, _close_as_distro, _file_info,
+                                     _metadata_text, _one_line, _replace_atomically, _storage)
+
+
+class _FileIn:
+    """What rosbags' storage writers use of a bag path -- ``path / f"{path.name}.ext"`` --
+    for a file ``<name>.ext`` directly in ``folder``."""
+
+    def __init__(self, folder, name):
+        self.folder, self.name = folder, name
+
+    def __truediv__(self, other):
+        return self.folder / other
+
 
 class BagWriter:
     """
@@ -64,6 +76,22 @@ class BagWriter:
         Field name for errors about ``path`` (``output`` for the recorder parameter).
     flush_interval_s : float, optional
         Bound [s] on what a crash loses; None: flush only at close (``write_bag``).
+    max_bag_duration_s : float, optional
+        Split the bag into files of at most this span of stamps [s]: a message whose stamp
+        is ``max_bag_duration_s`` or more after the first of the current file starts a new
+        file (rosbag2's ``--max-bag-duration``).
+    max_bag_size_mb : float, optional
+        Split the bag into files of about this size [MB, 10^6 bytes]: a message that finds
+        the current file at this size or larger starts a new file (``--max-bag-size``).
+
+    Splitting
+    ---------
+    With either bound the bag folder holds ``<name>_0.<ext>``, ``<name>_1.<ext>``, ...
+    (rosbag2's names), each a complete bag file of its own (every topic's schema and
+    channel / topics table, its summary / metadata table), and one ``metadata.yaml`` listing
+    them all (``relative_file_paths``; ``files`` with each one's start, duration and message
+    count; totals over the bag).  Without, the one file is ``<name>.<ext>`` as rosbags names
+    it.
 
     Examples
     --------
@@ -73,8 +101,21 @@ class BagWriter:
     >>> w.close()                                                # doctest: +SKIP
     """
 
-    def __init__(self, path, *, storage="mcap", field="output", flush_interval_s=None):
+    def __init__(self, path, *, storage="mcap", field="output", flush_interval_s=None,
+                 max_bag_duration_s=None, max_bag_size_mb=None):
         self._plugin = _storage(storage)
+        for name, value in (("max_bag_duration_s", max_bag_duration_s),
+                            ("max_bag_size_mb", max_bag_size_mb)):
+            if value is not None and (isinstance(value, bool) or not isinstance(
+                    value, (int, float)) or not (value > 0 and math.isfinite(value))):
+                raise InputError(name, "must be a finite number > 0 (or None: no split)",
+                                 value)
+        self._max_ns = None if max_bag_duration_s is None else round(max_bag_duration_s * 1e9)
+        self._max_bytes = None if max_bag_size_mb is None else max_bag_size_mb * 1e6
+        #: True if the bag is written as split files (a bound given).
+        self.split = max_bag_duration_s is not None or max_bag_size_mb is not None
+        self._files = []          # _file_info of the closed files of a split bag
+        self._topics = []         # (topic, msgtype, profiles), in the order added
         self.storage = storage
         self.field = field
         self.path = check_output_path(path, field)
@@ -115,9 +156,13 @@ class BagWriter:
             if self._writer is not None or self._closed:
                 raise ProgrammingError("BagWriter.open() called twice")
             self.path = check_output_path(self.path, self.field)
-            writer = Writer(self.path, version=BAG_VERSION, storage_plugin=self._plugin)
             try:
-                writer.open()
+                if self.split:
+                    self.path.mkdir(mode=0o755, parents=True)
+                    writer = self._file_writer(0)
+                else:
+                    writer = Writer(self.path, version=BAG_VERSION, storage_plugin=self._plugin)
+                    writer.open()
             except WRITE_ERRORS as err:
                 raise InputError(self.field, f"cannot create the bag ({_one_line(err)})",
                                  str(self.path)) from None
@@ -126,9 +171,97 @@ class BagWriter:
                 self._arm_crash_safety()
             return self
 
+    # --- split files -----------------------------------------------------------------
+
+    def _file_writer(self, index):
+        """A rosbags Writer whose storage file is ``<bag>/<name>_<index>.<ext>``: rosbags
+        puts a bag's file in a folder of its own name, so its storage gets a path object
+        that names the file and leads into the bag folder.  The file's own metadata.yaml
+        (written by rosbags at close) goes to a hidden name and is removed."""
+        stem = f"{self.path.name}_{index}"
+        writer = Writer(self.path / stem, version=BAG_VERSION, storage_plugin=self._plugin)
+        writer.metapath = self.path / f".{stem}.metadata.yaml"
+        writer.storage = Writer.STORAGE_PLUGINS[self._plugin](_FileIn(self.path, stem),
+                                                              writer.compression_mode)
+        return writer
+
+    def _file_size(self):
+        """Bytes of the current file so far (mcap: written and pending; sqlite3: pages)."""
+        st = self._writer.storage
+        if self.storage == "mcap":
+            return st.bio.tell() + st.chunk.bio.tell()
+        page_count, = st.cursor.execute("PRAGMA page_count").fetchone()
+        page_size, = st.cursor.execute("PRAGMA page_size").fetchone()
+        return page_count * page_size
+
+    def _split_due(self, timestamp_ns):
+        w = self._writer
+        if not any(w.counts.values()):
+            return False
+        return ((self._max_ns is not None and timestamp_ns - w.min_timestamp >= self._max_ns)
+                or (self._max_bytes is not None and self._file_size() >= self._max_bytes))
+
+    def _close_file(self, writer):
+        """Close a rosbags Writer: the bag's one file, or one file of a split bag (its own
+        metadata.yaml removed; the bag's rewritten to list every file closed so far)."""
+        if not self.split:
+            _close_as_distro(writer, self.path)
+            return
+        info = _file_info(writer)
+        _close_as_distro(writer, None)
+        with suppress(OSError):
+            writer.metapath.unlink()
+        self._files.append(info)
+        _replace_atomically(self.path / "metadata.yaml",
+                            _metadata_text(writer, self._meta_cache, self._files,
+                                           current=False))
+
+    def _next_file(self):
+        """Close the current file of a split bag and open the next one with every topic."""
+        old = self._writer
+        if self.flush_interval_s is not None and not self._flush():
+            return False                              # a failure closed the bag
+        try:
+            self._close_file(old)
+        except (OSError, sqlite3.Error) as err:
+            self._fail(err)
+            return False
+        self._writer = None
+        try:
+            new = self._file_writer(len(self._files))
+            self._writer = new
+            self._connections = {}
+            for topic, msgtype, profiles in self._topics:
+                self._connections[topic] = new.add_connection(
+                    topic, msgtype, typestore=typestore(), offered_qos_profiles=profiles)
+            if self.flush_interval_s is not None:
+                self._arm_storage()
+                self._snapshot()
+                self._write_metadata()
+        except (OSError, sqlite3.Error) as err:
+            if self._writer is None:                 # the next file was not created
+                self._closed = True
+                self._release_reserve()
+                self.error = (f"cannot write the bag ({_one_line(err)}); closed it with the "
+                              f"{sum(self.counts.values())} messages written before")
+            else:
+                self._fail(err)
+            return False
+        return True
+
     # --- crash safety ----------------------------------------------------------------
 
     def _arm_crash_safety(self):
+        self._arm_storage()
+        try:
+            self._reserve = self.path / RESERVE_NAME
+            self._grow_reserve()
+            self._snapshot()
+            self._write_metadata()
+        except OSError as err:
+            self._fail(err)
+
+    def _arm_storage(self):
         storage = self._writer.storage
         if self.storage == "mcap":
             close_chunk = storage.close_chunk
@@ -139,17 +272,10 @@ class BagWriter:
                 os.fsync(storage.bio.fileno())
                 self._snapshot()
             storage.close_chunk = close_chunk_and_sync
-        try:
-            self._reserve = self.path / RESERVE_NAME
-            self._grow_reserve()
-            self._snapshot()
-            self._write_metadata()
-        except OSError as err:
-            self._fail(err)
 
     def _write_metadata(self):
         _replace_atomically(self.path / "metadata.yaml",
-                            _metadata_text(self._writer, self._meta_cache))
+                            _metadata_text(self._writer, self._meta_cache, self._files))
 
     def _grow_reserve(self):
         """Keep room for what closing needs: summary (chunk and channel indexes), footer and
@@ -186,10 +312,11 @@ class BagWriter:
                         channels=len(st.channels), stats=stats, start=st.message_start_time,
                         end=st.message_end_time)
             ids = {c.id: t for t, c in self._connections.items()}
-            good["counts"] = {t: 0 for t in good["topics"]}
+            good["counts"] = {t: sum(f["topics"].get(t, 0) for f in self._files)
+                              for t in good["topics"]}      # the closed files of a split bag
             for cid, n in stats.items():
                 if cid in ids:
-                    good["counts"][ids[cid]] = n
+                    good["counts"][ids[cid]] += n
         else:
             good.update(wcounts=dict(w.counts), start=w.min_timestamp, end=w.max_timestamp)
         self._good = good
@@ -279,7 +406,8 @@ class BagWriter:
                 writer.min_timestamp, writer.max_timestamp = good["start"], good["end"]
             self.counts = dict(good["counts"])
             self._connections = {t: self._connections[t] for t in good["topics"]}
-            _close_as_distro(writer, self.path)
+            self._topics = [e for e in self._topics if e[0] in self._connections]
+            self._close_file(writer)
             kept = sum(self.counts.values())
             how = f"closed it with the {kept} messages written before"
         except (_NothingFlushed, *WRITE_ERRORS) as err2:  # no room even for the index: the
@@ -348,6 +476,7 @@ class BagWriter:
                     self._fail(err)              # disk full: the bag is closed now
                     return None
                 self._connections[topic] = conn
+                self._topics.append((topic, msgtype, profiles))
                 self.counts[topic] = 0
                 return conn
             finally:
@@ -379,10 +508,13 @@ class BagWriter:
                 if self._closed or self._close_pending or self._writer is None:
                     self.dropped += 1
                     return False
-                conn = self._connections.get(topic)
-                if conn is None:
+                if topic not in self._connections:
                     raise ProgrammingError(f"BagWriter.write() to {topic}, which was not added "
                                            "with add_topic()")
+                if self.split and self._split_due(int(timestamp_ns)) and not self._next_file():
+                    self.dropped += 1
+                    return False
+                conn = self._connections[topic]
                 try:
                     self._writer.write(conn, int(timestamp_ns), data)
                 except (OSError, sqlite3.Error) as err:
@@ -434,7 +566,7 @@ class BagWriter:
         if writer is not None:
             try:
                 self._release_reserve()
-                _close_as_distro(writer, self.path)
+                self._close_file(writer)
             except (OSError, sqlite3.Error) as err:
                 if self.flush_interval_s is None:
                     raise
@@ -482,8 +614,16 @@ def _write_window(writer, window, types, qos, depth):
     if not window:
         return
     stamps, which, index = m.time_order(window)
-    conns = [writer._connections[_abs(e.topic)] for e in window]
     raw = writer._writer
+    if writer.split:
+        # the file may end at any message: BagWriter.write checks before each
+        names = [_abs(e.topic) for e in window]
+        datas = [e.data for e in window]
+        for i, j, st in zip(which.tolist(), index.tolist(), stamps.tolist()):
+            if not writer.write(names[i], st, datas[i][j]):
+                raise OSError(writer.error or "the bag was closed")
+        return
+    conns = [writer._connections[_abs(e.topic)] for e in window]
     if mcap_batch.supports(raw):
         # the window's messages in time order, gathered without a Python loop per message
         flat = list(itertools.chain.from_iterable(e.data for e in window))
@@ -503,7 +643,7 @@ def _write_window(writer, window, types, qos, depth):
 
 
 def write_bag(path, topics, *, storage="mcap", qos=None, depth=DEFAULT_QOS_DEPTH,
-              field="output"):
+              field="output", max_bag_duration_s=None, max_bag_size_mb=None):
     """
     Write encoded topics into a new rosbag2, messages interleaved in time order -- in one go,
     or window by window.
@@ -529,6 +669,8 @@ def write_bag(path, topics, *, storage="mcap", qos=None, depth=DEFAULT_QOS_DEPTH
         Depth of the default QoS.
     field : str
         Field name for errors about ``path``.
+    max_bag_duration_s, max_bag_size_mb : float, optional
+        Split the bag into files (:class:`BagWriter`, "Splitting").
 
     Returns
     -------
@@ -543,7 +685,8 @@ def write_bag(path, topics, *, storage="mcap", qos=None, depth=DEFAULT_QOS_DEPTH
         raised by the producer of the windows).
     """
     qos = {_abs(k): v for k, v in dict(qos or {}).items()}
-    writer = BagWriter(path, storage=storage, field=field).open()
+    writer = BagWriter(path, storage=storage, field=field, max_bag_duration_s=max_bag_duration_s,
+                       max_bag_size_mb=max_bag_size_mb).open()
     types = {}
     try:
         for window in _windows(topics):

@@ -30,6 +30,13 @@ messages, ``trajgen reindex BAG`` completes the bag, and the package's readers r
 is.  A disk that fills up (or any write error) ends the recording: one ``[ERROR] output: ...``
 line, the bag closed with every message that fit (its metadata counts what it holds), exit
 status 1.
+
+Splitting
+---------
+``max_bag_duration_s`` / ``max_bag_size_mb`` (0: off) split the recording into files
+``<output>_0.mcap``, ``<output>_1.mcap``, ... as ``ros2 bag record --max-bag-duration /
+--max-bag-size`` does: each file complete on its own (every topic's schema and channel, its
+summary), one ``metadata.yaml`` listing them all, rewritten at every flush and split.
 """
 
 import time
@@ -76,6 +83,12 @@ PARAMS = (
     Param("flush_interval_s", 1.0, "Most a crash (SIGKILL, power loss) may lose: the bag on "
           "disk, metadata.yaml included, is never further behind the messages received",
           unit="s", lo=0.0, lo_open=True, hi=3600.0),
+    Param("max_bag_duration_s", 0.0, "Split the bag into files of at most this span of receive "
+          "times (rosbag2's --max-bag-duration); 0: no split by duration",
+          unit="s", lo=0.0, hi=1e9),
+    Param("max_bag_size_mb", 0.0, "Split the bag into files of about this size "
+          "(10^6 bytes; rosbag2's --max-bag-size); 0: no split by size",
+          unit="MB", lo=0.0, hi=1e9),
 )
 
 
@@ -157,7 +170,9 @@ class RecorderNode(TrajgenNode):
         latched = {self.resolve_topic_name(t) for t in LATCHED}
         output = p["output"] or default_output()
         self.writer = BagWriter(output, storage=p["storage"], field="output",
-                                flush_interval_s=p["flush_interval_s"]).open()
+                                flush_interval_s=p["flush_interval_s"],
+                                max_bag_duration_s=p["max_bag_duration_s"] or None,
+                                max_bag_size_mb=p["max_bag_size_mb"] or None).open()
         self._check_writer()
         self.msgtypes = dict(topics)
         self.received = {name: 0 for name, _ in topics}
