@@ -32,7 +32,7 @@ import numpy as np
 from . import chebyshev, earth
 from .ddouble import two_sum
 from .rotation import quat_to_rotvec, mat_to_quat
-from .validation import InputError
+from .validation import InputError, ProgrammingError
 
 INVERSIONS = ("exact", "one_plus_previous", "traditional")
 
@@ -46,7 +46,7 @@ def _gauss_legendre(n):
 
 
 def interval_integrals(traj, t_samples, dt, integrand, *, width, n_gl=8, panel_rad=0.5,
-                       chunk=300_000):
+                       chunk=300_000, t_start=None):
     """
     ``int integrand dt`` over each ``(t_k - dt, t_k]`` by Gauss-Legendre quadrature.
 
@@ -64,6 +64,9 @@ def interval_integrals(traj, t_samples, dt, integrand, *, width, n_gl=8, panel_r
         sub-interval it integrates).
     n_gl : int
         Gauss-Legendre points per panel.
+    t_start : float, optional
+        Start of the first interval (default ``t_samples[0] - dt``): the previous sample
+        time, when the samples are one block of a longer run.
 
     Returns
     -------
@@ -73,7 +76,7 @@ def interval_integrals(traj, t_samples, dt, integrand, *, width, n_gl=8, panel_r
     out = np.zeros((len(t_samples), width))
     if len(t_samples) == 0:
         return out
-    edges = np.concatenate([[t_samples[0] - dt], t_samples])
+    edges = _edges(t_samples, dt, t_start)
     start, length, k, piece = _subintervals_edges(traj, edges)
     wmax = np.array([max(pc.max_omega, getattr(pc.velocity_model, "max_omega", 0.0))
                      for pc in traj.pieces])[piece]
@@ -114,7 +117,7 @@ _CHEB_MAX_LEVELS = 12
 
 
 def exact_increments_rfu(traj, t_samples, dt, *, points=CHEB_POINTS, wr=CHEB_WR,
-                         chunk=1 << 16):
+                         chunk=1 << 16, t_start=None):
     """
     Exact increments over ``(t_k - dt, t_k]`` from Chebyshev interpolants, RFU.
 
@@ -142,6 +145,9 @@ def exact_increments_rfu(traj, t_samples, dt, *, points=CHEB_POINTS, wr=CHEB_WR,
         Largest bandwidth times cell half-length.
     chunk : int
         Sample intervals per vectorized batch (bounds the memory).
+    t_start : float, optional
+        Start of the first interval (default ``t_samples[0] - dt``), see
+        :func:`interval_integrals`.
 
     Returns
     -------
@@ -152,7 +158,7 @@ def exact_increments_rfu(traj, t_samples, dt, *, points=CHEB_POINTS, wr=CHEB_WR,
     out = np.zeros((n, 6))
     if n == 0:
         return out[:, :3], out[:, 3:]
-    edges = np.concatenate([[t_samples[0] - dt], t_samples])
+    edges = _edges(t_samples, dt, t_start)
     start, length, k, piece = _subintervals_edges(traj, edges)
     bandwidth = np.array([pc.bandwidth() for pc in traj.pieces])
     r_max = np.minimum(0.5 * CHEB_MAX_CELL, wr / np.maximum(bandwidth, 1e-300))
@@ -302,6 +308,12 @@ def quadrature_increments_rfu(traj, t_samples, dt, *, n_gl=8, panel_rad=0.5, chu
     return both[:, :3], both[:, 3:]
 
 
+def _edges(t_samples, dt, t_start):
+    """Interval edges: the start of the first interval, then the sample times."""
+    first = t_samples[0] - dt if t_start is None else float(t_start)
+    return np.concatenate([[first], t_samples])
+
+
 def _subintervals_edges(traj, edges):
     bps = traj.breakpoints[1:-1]
     bps = bps[(bps > edges[0]) & (bps < edges[-1])]
@@ -343,9 +355,11 @@ def nav_frame_rotation(traj, tr_prev, tr_next, dt):
     return np.einsum("nij,jk,nlk->nil", ne_prev, rz, ne_next)
 
 
-def gravity_coriolis_increments(traj, t_samples, dt, *, n_gl=8):
+def gravity_coriolis_increments(traj, t_samples, dt, *, n_gl=8, t_start=None):
     """
     ``int (g^n - (2 w_ie^n + w_en^n) x v^n) dt`` over each interval (exact quadrature), (N, 3).
+
+    ``t_start``: start of the first interval (see :func:`interval_integrals`).
     """
     def gravity_coriolis(times, pieces):
         tr = traj.evaluate(times, pieces)
@@ -354,12 +368,30 @@ def gravity_coriolis_increments(traj, t_samples, dt, *, n_gl=8):
         return (earth.gravity_n(tr.lat, tr.h, traj.gravity_model)
                 - np.cross(2 * w_ie + w_en, tr.v_n))
 
-    return interval_integrals(traj, t_samples, dt, gravity_coriolis, width=3, n_gl=n_gl)
+    return interval_integrals(traj, t_samples, dt, gravity_coriolis, width=3, n_gl=n_gl,
+                              t_start=t_start)
 
 
-def one_plus_previous_increments_rfu(traj, t_samples, dt):
+def one_plus_previous_increments_rfu(traj, t_samples, dt, *, t_start=None, carry=None):
     """
     The paper's one-sample-plus-one-previous inversion (eq. 21-22, 24-27), RFU.
+
+    Parameters
+    ----------
+    traj : Trajectory
+    t_samples : (N,) interval end times [s].
+    dt : float
+        Sample period [s].
+    t_start : float, optional
+        The sample time before ``t_samples[0]`` (default ``t_samples[0] - dt``).
+    carry : list of 6 floats, optional
+        ``dtheta_{k-1}, dv_{k-1}`` (RFU) of the sample before ``t_samples[0]``; zeros (the
+        run's start) by default.  When given, it is updated in place to this block's last
+        increments, so consecutive blocks continue the recursion exactly.
+
+    Returns
+    -------
+    dtheta, dv : (N, 3) [rad], [m/s] in the RFU body frame.
 
     Notes
     -----
@@ -367,7 +399,7 @@ def one_plus_previous_increments_rfu(traj, t_samples, dt):
     velocity-update theory it inverts) uses ``1/2 dtheta x dv``, which is what is done here.
     """
     t_samples = np.asarray(t_samples, dtype=float)
-    t_all = np.concatenate([[t_samples[0] - dt], t_samples])
+    t_all = _edges(t_samples, dt, t_start)
     tr = traj.evaluate(t_all)
     n = len(t_samples)
     prev = _index(tr, slice(0, n))
@@ -377,14 +409,17 @@ def one_plus_previous_increments_rfu(traj, t_samples, dt):
     c_bb = np.einsum("nij,njk,nlk->nil", prev.mat_bn, c_nn, nxt.mat_bn)
     phi = quat_to_rotvec(mat_to_quat(c_bb))                           # rotation vector
     zeta = quat_to_rotvec(mat_to_quat(c_nn))
-    dv_gc = gravity_coriolis_increments(traj, t_samples, dt)
+    dv_gc = gravity_coriolis_increments(traj, t_samples, dt, t_start=t_all[0])
     dv_n = nxt.v_n - prev.v_n - dv_gc
     # v_k = v_{k-1} + (I - 1/2 [zeta x]) C_b^n(k-1) dv_sf + dv_gc  ->  solve for dv_sf
     dv_sf_n = _solve_i_plus_skew(-0.5 * zeta, dv_n)
     dv_sf = np.einsum("nij,nj->ni", prev.mat_bn, dv_sf_n)
     dtheta = np.empty((n, 3))
     dv = np.empty((n, 3))
-    _recursive_inversion(phi.tolist(), dv_sf.tolist(), dtheta, dv)
+    last = _recursive_inversion(phi.tolist(), dv_sf.tolist(), dtheta, dv,
+                                (0.0,) * 6 if carry is None else tuple(carry))
+    if carry is not None:
+        carry[:] = last
     return dtheta, dv
 
 
@@ -397,10 +432,12 @@ def _solve_scalar(ux, uy, uz, bx, by, bz):
             (bz + ub * uz - (ux * by - uy * bx)) / d)
 
 
-def _recursive_inversion(phi, dv_sf, dtheta, dv):
-    """The sample-by-sample part of the inversion: eq. 22 and eq. 27 (plain floats)."""
-    tpx = tpy = tpz = 0.0     # dtheta_{k-1}
-    vpx = vpy = vpz = 0.0     # dv_{k-1}
+def _recursive_inversion(phi, dv_sf, dtheta, dv, prev):
+    """
+    The sample-by-sample part of the inversion: eq. 22 and eq. 27 (plain floats), from
+    ``prev = (dtheta_{k-1}, dv_{k-1})`` (6 floats); returns the last sample's 6 floats.
+    """
+    tpx, tpy, tpz, vpx, vpy, vpz = prev     # dtheta_{k-1}, dv_{k-1}
     for k, ((px, py, pz), (sx, sy, sz)) in enumerate(zip(phi, dv_sf)):
         tx, ty, tz = _solve_scalar(tpx / 12.0, tpy / 12.0, tpz / 12.0, px, py, pz)  # (eq. 22)
         # (eq. 27): rhs = dv_sf - 1/12 dv_{k-1} x dtheta_k
@@ -412,6 +449,7 @@ def _recursive_inversion(phi, dv_sf, dtheta, dv):
         dtheta[k] = (tx, ty, tz)
         dv[k] = (vx, vy, vz)
         tpx, tpy, tpz, vpx, vpy, vpz = tx, ty, tz, vx, vy, vz
+    return tpx, tpy, tpz, vpx, vpy, vpz
 
 
 def _index(tr, sl):
@@ -438,3 +476,66 @@ def increments(traj, t_samples, dt, *, inversion="exact"):
         raise InputError("inversion", f"must be one of {list(INVERSIONS)}", inversion)
     from .trajectory import rfu_to_flu
     return rfu_to_flu(th), rfu_to_flu(v)   # MAT_FLU_RFU @ each row
+
+
+class IncrementStream:
+    """
+    Ideal FLU increments of a run block by block: block ``(k_a, k_b]`` holds the samples
+    ``k_a + 1 ... k_b`` (stamps ``k / rate``, intervals from ``(k - 1) / rate``).
+
+    ``exact`` and ``traditional`` increments depend on the block only through the layout of
+    its computation (Chebyshev cells start at the block's first sample); the
+    ``one_plus_previous`` recursion carries ``dtheta_{k-1}, dv_{k-1}`` from block to block,
+    so blocks must come in order, each starting where the last ended.
+
+    Parameters
+    ----------
+    traj : Trajectory
+    rate_hz : float
+        IMU sample rate [Hz].
+    inversion : {"exact", "one_plus_previous", "traditional"}
+    """
+
+    def __init__(self, traj, rate_hz, inversion="exact"):
+        if inversion not in INVERSIONS:
+            raise InputError("inversion", f"must be one of {list(INVERSIONS)}", inversion)
+        self.traj = traj
+        self.rate_hz = float(rate_hz)
+        self.dt = 1.0 / self.rate_hz
+        self.inversion = inversion
+        self._carry = [0.0] * 6
+        self._next = 0
+
+    @property
+    def carries_state(self):
+        """True when a block depends on the ones before it (``one_plus_previous``)."""
+        return self.inversion == "one_plus_previous"
+
+    def block(self, k_a, k_b):
+        """
+        Increments of samples ``k_a + 1 ... k_b``.
+
+        Returns
+        -------
+        dtheta, dv : (k_b - k_a, 3) FLU [rad], [m/s].
+
+        Raises
+        ------
+        ProgrammingError
+            A ``one_plus_previous`` block not starting where the last one ended.
+        """
+        from .trajectory import rfu_to_flu
+        if self.carries_state and k_a != self._next:
+            raise ProgrammingError(f"one_plus_previous blocks must be consecutive: block from "
+                                   f"{k_a}, expected {self._next}")
+        self._next = k_b
+        t = np.arange(k_a + 1, k_b + 1) / self.rate_hz
+        t_start = k_a / self.rate_hz
+        if self.inversion == "exact":
+            th, v = exact_increments_rfu(self.traj, t, self.dt, t_start=t_start)
+        elif self.inversion == "one_plus_previous":
+            th, v = one_plus_previous_increments_rfu(self.traj, t, self.dt, t_start=t_start,
+                                                     carry=self._carry)
+        else:
+            th, v = traditional_increments_rfu(self.traj, t, self.dt)
+        return rfu_to_flu(th), rfu_to_flu(v)

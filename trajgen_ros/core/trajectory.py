@@ -156,10 +156,13 @@ class Trajectory:
             out.lat[sel], out.lon[sel], out.h[sel] = pos[0], pos[1], pos[2]
         return out
 
+    def sample_count(self, rate_hz):
+        """The last sample number ``n`` within the scenario: samples ``k / rate``, k <= n."""
+        return int(np.floor(self.duration * rate_hz * (1 + 1e-12) + 1e-9))
+
     def sample_times(self, rate_hz, *, include_zero=True):
         """Sample times ``k / rate`` within the scenario (k = 0 or 1 ... floor)."""
-        n = int(np.floor(self.duration * rate_hz * (1 + 1e-12) + 1e-9))
-        k = np.arange(0 if include_zero else 1, n + 1)
+        k = np.arange(0 if include_zero else 1, self.sample_count(rate_hz) + 1)
         return k / rate_hz
 
     def states(self, t):

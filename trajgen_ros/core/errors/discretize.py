@@ -34,6 +34,9 @@ Allan variance of the rate, for reference (tau = m dt, x = tau / T)::
 
 Every function draws from the one ``numpy.random.Generator`` it is given, in a fixed order,
 so a term's output depends only on its own stream (see :mod:`.model` for the streams).
+The stateful terms are also classes (:class:`GaussMarkovState`, :class:`RandomWalkState`,
+:class:`QuantizerState`) that run a term block by block with its state and stream carried,
+so that consecutive blocks give the one-call result bit for bit.
 """
 
 import math
@@ -41,8 +44,9 @@ import math
 import numpy as np
 from scipy.signal import lfilter
 
-__all__ = ["GM_ADEV_PEAK", "gm_increment_cov", "gm_increments", "quantize_with_carry",
-           "rw_increments", "white_increments"]
+__all__ = ["GM_ADEV_PEAK", "GaussMarkovState", "QuantizerState", "RandomWalkState",
+           "gm_increment_cov", "gm_increments", "quantize_with_carry", "rw_increments",
+           "white_increments"]
 
 #: Maximum of the Gauss-Markov Allan deviation divided by sigma (at tau = 1.8926 T).
 GM_ADEV_PEAK = 0.6173642831444414
@@ -110,23 +114,7 @@ def gm_increments(sigma: np.ndarray, tau: np.ndarray, dt: float, n: int,
     sigma : (3,) stationary 1-sigma [rad/s | m/s^2]; tau : (3,) correlation time [s];
     dt : interval [s]; n : count; gen : the term's own stream.
     """
-    g0 = sigma * gen.standard_normal(3)
-    z = gen.standard_normal((n, 6))
-    phi, var_u, cov_uj, var_j = gm_increment_cov(sigma, tau, dt)
-    out = np.zeros((n, 3))
-    for ax in range(3):
-        if sigma[ax] == 0.0:
-            continue
-        su = math.sqrt(var_u[ax])
-        c = cov_uj[ax] / su
-        sj = math.sqrt(max(var_j[ax] - c * c, 0.0))
-        u = su * z[:, ax]
-        j = c * z[:, ax] + sj * z[:, 3 + ax]
-        # g_k = phi g_{k-1} + u_k, exact AR(1); zi = phi * g_0 starts it at g_0
-        g_after = lfilter([1.0], [1.0, -phi[ax]], u, zi=[phi[ax] * g0[ax]])[0]
-        g_before = np.concatenate(([g0[ax]], g_after[:-1]))
-        out[:, ax] = tau[ax] * (-math.expm1(-dt / tau[ax])) * g_before + j
-    return out
+    return GaussMarkovState(sigma, tau, dt, gen).increments(n)
 
 
 def rw_increments(k: np.ndarray, dt: float, n: int, gen: np.random.Generator) -> np.ndarray:
@@ -137,11 +125,7 @@ def rw_increments(k: np.ndarray, dt: float, n: int, gen: np.random.Generator) ->
     ----------
     k : (3,) K [rad/s^1.5 | m/s^2.5]; dt : interval [s]; n : count; gen : the term's stream.
     """
-    z = gen.standard_normal((n, 6))
-    z1, z2 = z[:, :3], z[:, 3:]
-    step = k * math.sqrt(dt) * z1
-    r_before = np.cumsum(step, axis=0) - step
-    return r_before * dt + k * dt ** 1.5 * (0.5 * z1 + z2 / (2.0 * math.sqrt(3.0)))
+    return RandomWalkState(k, dt, gen).increments(n)
 
 
 def quantize_with_carry(y: np.ndarray, q: np.ndarray, gen: np.random.Generator) -> np.ndarray:
@@ -157,15 +141,141 @@ def quantize_with_carry(y: np.ndarray, q: np.ndarray, gen: np.random.Generator) 
     -------
     (n, 3) whole multiples of ``q``, every prefix sum within one quantum of y's.
     """
-    u0 = gen.random(3)
-    out = y.copy()
-    for ax in range(3):
-        if q[ax] == 0.0:
-            continue
-        x = y[:, ax] / q[ax]
+    return QuantizerState(q, gen).apply(y)
+
+
+def _cumsum_from(carry, x):
+    """
+    ``cumsum(x, axis=0)`` continued from the running sum ``carry`` ((3,) or None at the
+    start): the carried sum is prepended, so every partial sum is rounded as in one
+    sequential cumsum over the whole run.
+    """
+    if carry is None:
+        return np.cumsum(x, axis=0)
+    return np.cumsum(np.concatenate([carry[None, :], x]), axis=0)[1:]
+
+
+class GaussMarkovState:
+    """
+    The Gauss-Markov term of one sensor as a stream: :meth:`increments` of consecutive
+    blocks concatenate to one :func:`gm_increments` call over the whole run, bit for bit.
+
+    The stationary start ``g_0 ~ N(0, sigma^2)`` is drawn here; each block then draws its
+    ``(n, 6)`` normals from the same stream, and the AR(1) filter state (``lfilter``'s
+    ``zi``) and the last state ``g`` are carried to the next block.
+
+    Parameters
+    ----------
+    sigma : (3,) stationary 1-sigma [rad/s | m/s^2]; tau : (3,) correlation time [s];
+    dt : interval [s]; gen : the term's own stream.
+    """
+
+    def __init__(self, sigma, tau, dt, gen):
+        self.sigma = np.asarray(sigma, dtype=float)
+        self.tau = np.asarray(tau, dtype=float)
+        self.dt = dt
+        self.gen = gen
+        g0 = self.sigma * gen.standard_normal(3)
+        self.phi, var_u, cov_uj, var_j = gm_increment_cov(self.sigma, self.tau, dt)
+        self._axes = []
+        for ax in range(3):
+            if self.sigma[ax] == 0.0:
+                continue
+            su = math.sqrt(var_u[ax])
+            c = cov_uj[ax] / su
+            sj = math.sqrt(max(var_j[ax] - c * c, 0.0))
+            gain = self.tau[ax] * (-math.expm1(-dt / self.tau[ax]))
+            self._axes.append((ax, su, c, sj, gain))
+        # g_k = phi g_{k-1} + u_k, exact AR(1); zi = phi * g_0 starts it at g_0
+        self._zi = {ax: np.array([self.phi[ax] * g0[ax]]) for ax, *_ in self._axes}
+        self._g_prev = {ax: g0[ax] for ax, *_ in self._axes}
+
+    def increments(self, n: int) -> np.ndarray:
+        """(n, 3) integrals of the process over the next n intervals."""
+        z = self.gen.standard_normal((n, 6))
+        out = np.zeros((n, 3))
+        if n == 0:
+            return out
+        for ax, su, c, sj, gain in self._axes:
+            u = su * z[:, ax]
+            j = c * z[:, ax] + sj * z[:, 3 + ax]
+            g_after, self._zi[ax] = lfilter([1.0], [1.0, -self.phi[ax]], u, zi=self._zi[ax])
+            g_before = np.concatenate(([self._g_prev[ax]], g_after[:-1]))
+            self._g_prev[ax] = g_after[-1]
+            out[:, ax] = gain * g_before + j
+        return out
+
+
+class RandomWalkState:
+    """
+    The random-walk term of one sensor as a stream (r(0) = 0, the walk ``r`` carried):
+    :meth:`increments` of consecutive blocks concatenate to one :func:`rw_increments`
+    call, bit for bit.
+
+    Parameters
+    ----------
+    k : (3,) K [rad/s^1.5 | m/s^2.5]; dt : interval [s]; gen : the term's own stream.
+    """
+
+    def __init__(self, k, dt, gen):
+        self.k = np.asarray(k, dtype=float)
+        self.dt = dt
+        self.gen = gen
+        self._sum = None   # running sum of the steps: r after the last interval
+
+    def increments(self, n: int) -> np.ndarray:
+        """(n, 3) integrals of the walk over the next n intervals."""
+        z = self.gen.standard_normal((n, 6))
+        if n == 0:
+            return np.zeros((0, 3))
+        z1, z2 = z[:, :3], z[:, 3:]
+        step = self.k * math.sqrt(self.dt) * z1
+        r_after = _cumsum_from(self._sum, step)
+        self._sum = r_after[-1].copy()
+        r_before = r_after - step
+        return r_before * self.dt + self.k * self.dt ** 1.5 * (0.5 * z1
+                                                             + z2 / (2.0 * math.sqrt(3.0)))
+
+
+class QuantizerState:
+    """
+    Quantization with carry as a stream: :meth:`apply` of consecutive blocks concatenates
+    to one :func:`quantize_with_carry` call, bit for bit.
+
+    The initial residual ``u ~ U[0, 1)`` of every axis is drawn here; the integer sum of the
+    rounded parts, the float sum of the fractions (continued as one sequential cumsum) and
+    the last count are carried.
+
+    Parameters
+    ----------
+    q : (3,) quantum [rad | m/s] (0: that axis is left as is); gen : the term's own stream.
+    """
+
+    def __init__(self, q, gen):
+        self.q = np.asarray(q, dtype=float)
+        self.u0 = gen.random(3)
+        self._whole = np.zeros(3, dtype=np.int64)
+        self._frac = None
+        self._count = np.zeros(3, dtype=np.int64)
+
+    def apply(self, y: np.ndarray) -> np.ndarray:
+        """(n, 3) whole multiples of ``q`` for the next n increments ``y``."""
+        out = y.copy()
+        if y.shape[0] == 0:
+            return out
+        axes = [ax for ax in range(3) if self.q[ax] != 0.0]
+        if not axes:
+            return out
+        x = y[:, axes] / self.q[axes]
         whole = np.round(x)
         frac = x - whole  # exact (Sterbenz)
-        counts = (np.cumsum(whole.astype(np.int64))
-                  + np.floor(np.cumsum(frac) + u0[ax]).astype(np.int64))
-        out[:, ax] = np.diff(counts, prepend=np.int64(0)) * q[ax]
-    return out
+        cum_whole = self._whole[axes] + np.cumsum(whole.astype(np.int64), axis=0)
+        cum_frac = _cumsum_from(None if self._frac is None else self._frac[axes], frac)
+        counts = cum_whole + np.floor(cum_frac + self.u0[axes]).astype(np.int64)
+        out[:, axes] = np.diff(counts, axis=0, prepend=self._count[axes][None, :]) * self.q[axes]
+        if self._frac is None:
+            self._frac = np.zeros(3)
+        self._whole[axes] = cum_whole[-1]
+        self._frac[axes] = cum_frac[-1]
+        self._count[axes] = counts[-1]
+        return out

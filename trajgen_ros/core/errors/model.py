@@ -13,12 +13,22 @@ On each interval ``(t_{k-1}, t_k]`` of length ``dt``, per sensor, with ``x`` the
 
 The stochastic terms ``w``, ``I_gm``, ``I_rw`` and the quantization are the exact
 discretizations of :mod:`.discretize`; the turn-on bias ``b_on ~ N(0, sigma_on^2)`` is drawn
-per axis once per call of :meth:`ImuErrorModel.apply`.
+per axis once per run (one call of :meth:`ImuErrorModel.apply`, or one
+:meth:`ImuErrorModel.stream`).
+
+Streaming
+---------
+:meth:`ImuErrorModel.stream` returns an :class:`ErrorStream` whose ``apply`` takes the run
+block by block: the turn-on bias is drawn once, the Gauss-Markov and random-walk states and
+the quantization carry go from block to block, and every term's random stream continues.
+Consecutive blocks of any sizes give, bit for bit, what one :meth:`ImuErrorModel.apply`
+call over the whole run gives (``apply`` is the one-block case).
 
 Randomness
 ----------
 All draws come from the injected ``numpy.random.Generator``: :meth:`ImuErrorModel.apply`
-takes a fixed number of integers from it to seed a ``SeedSequence`` and spawns one child
+(or :meth:`ImuErrorModel.stream`) takes a fixed number of integers from it to seed a
+``SeedSequence`` and spawns one child
 stream per (sensor, term).  So the same configuration and generator state give
 byte-identical output; switching a term on or off does not change the draws of the other
 terms; and the first n samples of a longer run equal a run of n samples.  An ideal model
@@ -38,9 +48,9 @@ import numpy as np
 
 from trajgen_ros.core.validation import InputError, ProgrammingError
 
-from .discretize import gm_increments, quantize_with_carry, rw_increments, white_increments
+from .discretize import GaussMarkovState, QuantizerState, RandomWalkState, white_increments
 
-__all__ = ["ImuErrorModel", "SENSORS", "SensorErrors", "TERMS"]
+__all__ = ["ErrorStream", "ImuErrorModel", "SENSORS", "SensorErrors", "TERMS"]
 
 #: The two sensor triads, in the order of their random streams.
 SENSORS = ("gyro", "accel")
@@ -202,7 +212,8 @@ class ImuErrorModel:
         sigma_GM^2 + K^2 N dt / 2`` (random walk, mean of ``K^2 t``) and the run mean of the
         squared deterministic error ``((diag(1+s) M - I) y + G f)`` of the ideal signal ``y``
         (scale factor, misalignment, g-sensitivity).  Saturation is left out.  Non-zero on
-        every axis a non-ideal term acts on.
+        every axis a non-ideal term acts on.  :meth:`output_variance_from_rates` is the same
+        with the ideal signal given as samples of the rate and specific force.
 
         Parameters
         ----------
@@ -221,15 +232,60 @@ class ImuErrorModel:
         dt = _check_dt(dt)
         dtheta = _check_increments(dtheta, "dtheta")
         dv = _check_increments(dv, "dv")
-        duration = dtheta.shape[0] * dt
+        return self._output_variance(dtheta / dt, dv / dt, dt, dtheta.shape[0] * dt)
+
+    def output_variance_from_rates(self, rate: np.ndarray, force: np.ndarray, *, dt: float,
+                                   duration: float) -> tuple[np.ndarray, np.ndarray]:
+        """
+        :meth:`output_variance` with the run mean of the deterministic error taken over
+        samples of the ideal signal instead of the whole run's increments.
+
+        The white, bias, turn-on, Gauss-Markov and random-walk parts are exact as in
+        :meth:`output_variance` (the random walk's from ``duration``); the mean square of
+        ``(diag(1+s) M - I) omega + G f`` (gyro) and ``(diag(1+s) M - I) f`` (accelerometer)
+        is the mean over the M given samples.  With the samples at evenly spaced interval
+        midpoints this estimates the mean over the increments ``y / dt``: each mean
+        increment differs from the midpoint value by ``dt^2 x'' / 24`` (midpoint rule, x the
+        rate or specific force), and fewer samples than intervals add the error of an
+        M-point rule for the run mean.
+
+        Parameters
+        ----------
+        rate : (M, 3) ideal rate omega_ib^b, FLU [rad/s].
+        force : (M, 3) ideal specific force f^b, FLU [m/s^2].
+        dt : sample period [s].
+        duration : run length N dt [s] (random-walk part).
+
+        Returns
+        -------
+        (gyro_var [rad^2/s^2], accel_var [m^2/s^4]), each (3,).
+
+        Raises
+        ------
+        InputError
+            ``dt`` not a positive finite number, ``duration`` negative or not finite, or an
+            array not of shape (M, 3).
+        """
+        dt = _check_dt(dt)
+        rate = _check_increments(rate, "rate")
+        force = _check_increments(force, "force")
+        try:
+            duration = float(duration)
+        except (TypeError, ValueError):
+            raise InputError("duration", "must be a number >= 0 [s]", duration) from None
+        if not (duration >= 0.0 and math.isfinite(duration)):
+            raise InputError("duration", "must be a finite number >= 0 [s]", duration)
+        return self._output_variance(rate, force, dt, duration)
+
+    def _output_variance(self, rate, force, dt, duration):
         out = []
-        for s, x, f in ((self.gyro, dtheta, dv), (self.accel, dv, None)):
+        for s, x, f in ((self.gyro, rate, force), (self.accel, force, None)):
             var = (s.white_variance(dt) + s.bias ** 2 + s.turn_on_bias ** 2 + s.gm_sigma ** 2
                    + s.rw ** 2 * duration / 2.0)
             if x.shape[0]:
-                det = (x / dt) @ (s.gain_matrix - np.eye(3)).T
+                det = x @ (s.gain_matrix - np.eye(3)).T
                 if f is not None:
-                    det = det + (f / dt) @ s.g_sensitivity.T
+                    det = det + f @ s.g_sensitivity.T
                 var = var + np.mean(det * det, axis=0)
             out.append(var)
         return out[0], out[1]
@@ -237,7 +293,8 @@ class ImuErrorModel:
     def apply(self, dtheta: np.ndarray, dv: np.ndarray, *, dt: float,
               rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
         """
-        Add the sensor errors to ideal increments.
+        Add the sensor errors to ideal increments (the whole run as one block of
+        :meth:`stream`).
 
         Parameters
         ----------
@@ -245,7 +302,7 @@ class ImuErrorModel:
         dv : (N, 3) ideal velocity increments (integral of specific force), FLU [m/s].
         dt : sample period [s] (the interval of every sample).
         rng : numpy.random.Generator, the only source of randomness (not used by an ideal
-            model).
+            model, nor for N = 0).
 
         Returns
         -------
@@ -260,13 +317,61 @@ class ImuErrorModel:
         ProgrammingError
             ``rng`` is not a ``numpy.random.Generator``.
         """
-        dtheta = _check_increments(dtheta, "dtheta")
-        dv = _check_increments(dv, "dv")
-        if dtheta.shape != dv.shape:
-            raise InputError("dv", f"must have the shape of dtheta {dtheta.shape}", dv.shape)
+        dtheta, dv = _check_pair(dtheta, dv)
         dt = _check_dt(dt)
         if self.is_ideal or dtheta.shape[0] == 0:
             return dtheta.copy(), dv.copy()
+        return self.stream(dt=dt, rng=rng).apply(dtheta, dv)
+
+    def stream(self, *, dt: float, rng: np.random.Generator) -> "ErrorStream":
+        """
+        A stateful applier of this model to a run taken block by block.
+
+        Parameters
+        ----------
+        dt : sample period [s].
+        rng : numpy.random.Generator; a non-ideal model takes the seeds of its child streams
+            from it here (the same draws as :meth:`apply`), an ideal one draws nothing.
+
+        Returns
+        -------
+        ErrorStream
+            ``apply(dtheta, dv)`` per block; consecutive blocks give what one
+            :meth:`apply` over their concatenation gives, bit for bit.
+
+        Raises
+        ------
+        InputError
+            ``dt`` not a positive finite number.
+        ProgrammingError
+            ``rng`` is not a ``numpy.random.Generator`` (non-ideal model).
+        """
+        return ErrorStream(self, _check_dt(dt), rng)
+
+
+class ErrorStream:
+    """
+    An :class:`ImuErrorModel` applied to consecutive blocks of one run
+    (:meth:`ImuErrorModel.stream`): the turn-on bias drawn once, the Gauss-Markov and
+    random-walk states and the quantization carry carried, every term's stream continued.
+
+    Attributes
+    ----------
+    model : ImuErrorModel
+    dt : sample period [s].
+    carries_state : bool
+        True when a block's output depends on the earlier blocks (white noise, Gauss-Markov,
+        random walk or quantization on): such a run cannot be resumed in the middle without
+        applying the earlier blocks.
+    """
+
+    def __init__(self, model, dt, rng):
+        self.model = model
+        self.dt = dt
+        self._sensors = None
+        self.carries_state = False
+        if model.is_ideal:
+            return
         if not isinstance(rng, np.random.Generator):
             raise ProgrammingError("rng must be a numpy.random.Generator, "
                                    f"got {type(rng).__name__}")
@@ -274,37 +379,81 @@ class ImuErrorModel:
         streams = np.random.SeedSequence(entropy).spawn(_N_STREAMS)
         gens = {key: np.random.Generator(np.random.PCG64(streams[i]))
                 for key, i in _STREAM.items()}
-        out_g = _apply_sensor(self.gyro, dtheta, dv, dt, gens, "gyro")
-        out_a = _apply_sensor(self.accel, dv, None, dt, gens, "accel")
-        return out_g, out_a
+        self._sensors = (_SensorStream(model.gyro, dt, gens, "gyro"),
+                         _SensorStream(model.accel, dt, gens, "accel"))
+        self.carries_state = any(s.carries_state for s in self._sensors)
+
+    def apply(self, dtheta: np.ndarray, dv: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """
+        Add the sensor errors to the next block of ideal increments.
+
+        Parameters
+        ----------
+        dtheta, dv : (n, 3) ideal increments of the block, FLU [rad], [m/s].
+
+        Returns
+        -------
+        (dtheta_out, dv_out) : (n, 3) float64, as :meth:`ImuErrorModel.apply`.
+
+        Raises
+        ------
+        InputError
+            An array not of shape (n, 3), or ``dv`` not of the shape of ``dtheta``.
+        """
+        dtheta, dv = _check_pair(dtheta, dv)
+        if self._sensors is None or dtheta.shape[0] == 0:
+            return dtheta.copy(), dv.copy()
+        gyro, accel = self._sensors
+        return gyro.apply(dtheta, dv), accel.apply(dv, None)
 
 
-def _apply_sensor(s, x, dv_true, dt, gens, sensor):
-    """Steps 1-4 of the module docstring for one sensor; ``gens`` keyed by (sensor, term)."""
-    n = x.shape[0]
-    if s.is_ideal:
-        return x.copy()
-    y = x.copy()
-    if not np.array_equal(s.gain_matrix, np.eye(3)):
-        y = x @ s.gain_matrix.T
-    if dv_true is not None and np.any(s.g_sensitivity):
-        y = y + dv_true @ s.g_sensitivity.T
-    bias = s.bias.copy()
-    if np.any(s.turn_on_bias):
-        bias = bias + s.turn_on_bias * gens[(sensor, "turn_on_bias")].standard_normal(3)
-    y = y + bias * dt  # (eq. 23), (eq. 28): constant part of the bias
-    if np.any(s.white):
-        y = y + white_increments(s.white, dt, n, gens[(sensor, "white")])
-    if np.any(s.gm_sigma):
-        y = y + gm_increments(s.gm_sigma, s.gm_tau, dt, n, gens[(sensor, "gm")])
-    if np.any(s.rw):
-        y = y + rw_increments(s.rw, dt, n, gens[(sensor, "rw")])
-    if not np.all(np.isinf(s.range)):
-        lim = s.range * dt
-        y = np.clip(y, -lim, lim)
-    if np.any(s.quantum):
-        y = quantize_with_carry(y, s.quantum, gens[(sensor, "quantum")])
-    return y
+class _SensorStream:
+    """Steps 1-4 of the module docstring for one sensor, block by block."""
+
+    def __init__(self, s, dt, gens, sensor):
+        self.s = s
+        self.dt = dt
+        self.ideal = s.is_ideal
+        self.carries_state = False
+        if self.ideal:
+            return
+        gain = s.gain_matrix
+        self.gain_t = None if np.array_equal(gain, np.eye(3)) else gain.T
+        self.gsens_t = (s.g_sensitivity.T if sensor == "gyro" and np.any(s.g_sensitivity)
+                        else None)
+        bias = s.bias.copy()
+        if np.any(s.turn_on_bias):
+            bias = bias + s.turn_on_bias * gens[(sensor, "turn_on_bias")].standard_normal(3)
+        self.bias = bias
+        self.white_gen = gens[(sensor, "white")] if np.any(s.white) else None
+        self.gm = (GaussMarkovState(s.gm_sigma, s.gm_tau, dt, gens[(sensor, "gm")])
+                   if np.any(s.gm_sigma) else None)
+        self.rw = RandomWalkState(s.rw, dt, gens[(sensor, "rw")]) if np.any(s.rw) else None
+        self.lim = None if np.all(np.isinf(s.range)) else s.range * dt
+        self.quant = (QuantizerState(s.quantum, gens[(sensor, "quantum")])
+                      if np.any(s.quantum) else None)
+        self.carries_state = any(x is not None for x in (self.white_gen, self.gm, self.rw,
+                                                          self.quant))
+
+    def apply(self, x, dv_true):
+        if self.ideal:
+            return x.copy()
+        n = x.shape[0]
+        y = x.copy() if self.gain_t is None else x @ self.gain_t
+        if dv_true is not None and self.gsens_t is not None:
+            y = y + dv_true @ self.gsens_t
+        y = y + self.bias * self.dt  # (eq. 23), (eq. 28): constant part of the bias
+        if self.white_gen is not None:
+            y = y + white_increments(self.s.white, self.dt, n, self.white_gen)
+        if self.gm is not None:
+            y = y + self.gm.increments(n)
+        if self.rw is not None:
+            y = y + self.rw.increments(n)
+        if self.lim is not None:
+            y = np.clip(y, -self.lim, self.lim)
+        if self.quant is not None:
+            y = self.quant.apply(y)
+        return y
 
 
 def _fmt(v):
@@ -321,6 +470,14 @@ def _check_dt(dt):
     if not (dt > 0.0 and math.isfinite(dt)):
         raise InputError("dt", "must be a positive finite number [s]", dt)
     return dt
+
+
+def _check_pair(dtheta, dv):
+    dtheta = _check_increments(dtheta, "dtheta")
+    dv = _check_increments(dv, "dv")
+    if dtheta.shape != dv.shape:
+        raise InputError("dv", f"must have the shape of dtheta {dtheta.shape}", dv.shape)
+    return dtheta, dv
 
 
 def _check_increments(x, name):
