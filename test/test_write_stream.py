@@ -261,7 +261,8 @@ def peak_rss_mb(tmp_path, duration_s, storage="mcap"):
 
 
 def test_peak_memory_does_not_grow_with_the_duration(tmp_path):
-    # 60 s and 1200 s at 100 Hz: the long run is 240 000 messages over several windows
-    short = peak_rss_mb(tmp_path, 60.0)
-    long = peak_rss_mb(tmp_path, 1200.0)
+    # 300 s and 6000 s at 100 Hz (truth at 100 Hz too): the long run is 3 million messages,
+    # 1.4 kB of them per IMU sample, over several computation blocks of the generator
+    short = peak_rss_mb(tmp_path, 300.0)
+    long = peak_rss_mb(tmp_path, 6000.0)
     assert long <= 1.5 * short, (short, long)

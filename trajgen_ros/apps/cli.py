@@ -156,13 +156,10 @@ def build_parser():
 
 # ----------------------------------------------------------------------------- generate
 
-def _open_stream(*args, **kwargs):
-    try:
-        from trajgen_ros.core.generate import open_stream
-    except ImportError:              # until the streaming generator lands
-        from trajgen_ros.apps._stream_shim import open_stream
-    return open_stream(*args, **kwargs)
-
+#: IMU samples per written window of ``trajgen generate`` when none is asked for: the encoded
+#: messages of a window (about 1.4 kB per IMU sample with truth at the IMU rate) stay a few
+#: ten MB, well below the generator's own computation block.
+WRITE_WINDOW_SAMPLES = 1 << 13
 
 #: A progress bar shows once a command has run this long [s] (and only on a terminal).
 PROGRESS_DELAY_S = 3.0
@@ -215,7 +212,7 @@ def generate_bag(scenario, output, *, storage="mcap", inversion="exact", ideal=F
     start_time : float
         ROS time [s] of t = 0.
     window_s : float, optional
-        Window length [s]; None: one window per computation block.
+        Window length [s]; None: :data:`WRITE_WINDOW_SAMPLES` IMU samples.
     split_duration_s, split_size_mb : float, optional
         Split the bag into files of at most this span [s] / about this size [MB]
         (``io.writer.BagWriter``, "Splitting").
@@ -233,13 +230,16 @@ def generate_bag(scenario, output, *, storage="mcap", inversion="exact", ideal=F
     last_truth : NavStates
         The truth samples of the last window (its last one is the final state).
     """
+    from trajgen_ros.core.generate import open_stream
     from trajgen_ros.io import bag, messages
 
     bag.check_output_path(output, field)        # fail before the work, not after
-    stream = _open_stream(scenario, inversion=inversion, ideal=ideal, seed=seed,
-                          imu_rate_hz=imu_rate_hz, truth_rate_hz=truth_rate_hz)
+    stream = open_stream(scenario, inversion=inversion, ideal=ideal, seed=seed,
+                         imu_rate_hz=imu_rate_hz, truth_rate_hz=truth_rate_hz)
     counts = {}
     last = {}
+    if window_s is None:
+        window_s = WRITE_WINDOW_SAMPLES * stream.dt
 
     def windows():
         for window in stream.windows(window_s):

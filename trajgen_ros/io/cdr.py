@@ -136,8 +136,16 @@ class Layout:
         return buf.view(self.dtype())
 
 
+#: Records turned into bytes at a time by :func:`to_bytes_list` (bounds its transient copy).
+_BYTES_ROWS = 4096
+
+
 def to_bytes_list(rec):
-    """Split packed records into one ``bytes`` object per message."""
+    """Split packed records into one ``bytes`` object per message (a few thousand records
+    at a time: no transient copy of the whole array)."""
     size = rec.dtype.itemsize
-    buf = rec.tobytes()
-    return [buf[i:i + size] for i in range(0, len(buf), size)]
+    out = []
+    for a in range(0, len(rec), _BYTES_ROWS):
+        buf = rec[a:a + _BYTES_ROWS].tobytes()
+        out += [buf[i:i + size] for i in range(0, len(buf), size)]
+    return out
