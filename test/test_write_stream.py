@@ -167,6 +167,47 @@ def test_batched_mcap_chunk_closes_where_rosbags_closes(tmp_path, monkeypatch, o
         assert [bytes(d) for _, _, d in r.messages()] == data + [b"f" * 600_000]
 
 
+class _Terminal:
+    """stderr stand-in: a terminal (isatty) that keeps what is written."""
+
+    def __init__(self):
+        self.text = ""
+
+    def isatty(self):
+        return True
+
+    def write(self, s):
+        self.text += s
+
+    def flush(self):
+        pass
+
+
+def test_progress_bar_on_a_terminal_only_and_only_for_long_runs(tmp_path, stateful,
+                                                               monkeypatch, capsys):
+    gen = generate(stateful, seed=3)
+    n = len(gen.imu)
+    # a terminal and a run longer than the delay: the bar counts the IMU samples
+    term = _Terminal()
+    monkeypatch.setattr(cli.sys, "stderr", term)
+    monkeypatch.setattr(cli, "PROGRESS_DELAY_S", 0.0)
+    with cli._Progress("generate", "sample", 0.0) as progress:
+        cli.generate_bag(stateful, tmp_path / "a", seed=3, window_s=10.0, progress=progress)
+        assert progress.bar.n == n and progress.bar.total == n
+    assert "generate" in term.text and "100%" in term.text and "sample/s" in term.text
+    # a short run (within the delay) shows nothing, nor does a non-terminal stderr
+    term = _Terminal()
+    monkeypatch.setattr(cli.sys, "stderr", term)
+    monkeypatch.setattr(cli, "PROGRESS_DELAY_S", 3600.0)
+    assert cli.main(["generate", "default", "-o", str(tmp_path / "b")]) == 0
+    assert term.text == ""
+    monkeypatch.undo()
+    monkeypatch.setattr(cli, "PROGRESS_DELAY_S", 0.0)
+    assert cli.main(["generate", "default", "-o", str(tmp_path / "c")]) == 0
+    out, err = capsys.readouterr()
+    assert err == "" and out.count("\n") == 12      # the six "done" lines of each run
+
+
 # --- write_bag of windows -----------------------------------------------------------------
 
 def _topic(name, stamps, tag):

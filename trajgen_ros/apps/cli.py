@@ -103,7 +103,7 @@ def build_parser():
     g.add_argument("--split-size-mb", type=_positive_float("--split-size-mb"), default=None,
                    help="split the bag into files of about this size [MB]")
     g.add_argument("--window-s", type=_positive_float("--window-s"), default=None,
-                   help=argparse.SUPPRESS)   # window length [s]; the bag is the same for any
+                   help=argparse.SUPPRESS)   # hidden: window length [s]; any gives the same bag
 
     i = sub.add_parser("ins", help="run a strapdown INS on a bag's IMU data")
     i.add_argument("input", help="input bag")
@@ -157,8 +157,8 @@ def build_parser():
 # ----------------------------------------------------------------------------- generate
 
 #: IMU samples per written window of ``trajgen generate`` when none is asked for: the encoded
-#: messages of a window (about 1.4 kB per IMU sample with truth at the IMU rate) stay a few
-#: ten MB, well below the generator's own computation block.
+#: messages of a window (about 1.4 kB per IMU sample with truth at the IMU rate) stay near
+#: 12 MB, well below what the generator's own computation block holds.
 WRITE_WINDOW_SAMPLES = 1 << 13
 
 #: A progress bar shows once a command has run this long [s] (and only on a terminal).

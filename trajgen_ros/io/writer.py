@@ -659,9 +659,9 @@ def write_bag(path, topics, *, storage="mcap", qos=None, depth=DEFAULT_QOS_DEPTH
         is written holding one window in memory.  Messages with equal timestamps keep the
         order of the window's topics and then their own order.  The topics of the first
         window (with or without messages in it) are added first, in their order; a topic
-        first listed by a later window is added then.  Windows that are consecutive in time
-        (every stamp of a window >= every stamp of the one before) give the same bag, byte for
-        byte, as their topics concatenated into one window.
+        first listed by a later window is added then.  Windows that list the same topics and
+        are consecutive in time (every stamp of a window >= every stamp of the one before)
+        give the same bag, byte for byte, as their topics concatenated into one window.
     storage : {"mcap", "sqlite3"}
     qos : mapping topic -> sequence of Qos, optional
         Offered QoS overrides; other topics get :func:`default_qos`.
@@ -681,8 +681,8 @@ def write_bag(path, topics, *, storage="mcap", qos=None, depth=DEFAULT_QOS_DEPTH
     ------
     InputError
         A topic given twice in one window, with another type than before, or with a number
-        of timestamps other than its number of messages; ``path`` exists.  The folder is removed on any error (also one
-        raised by the producer of the windows).
+        of timestamps other than its number of messages; ``path`` exists.  The folder is
+        removed on any error (also one raised by the producer of the windows).
     """
     qos = {_abs(k): v for k, v in dict(qos or {}).items()}
     writer = BagWriter(path, storage=storage, field=field, max_bag_duration_s=max_bag_duration_s,
