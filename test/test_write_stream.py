@@ -194,7 +194,8 @@ def test_progress_bar_on_a_terminal_only_and_only_for_long_runs(tmp_path, statef
     with cli._Progress("generate", "sample", 0.0) as progress:
         cli.generate_bag(stateful, tmp_path / "a", seed=3, window_s=10.0, progress=progress)
         assert progress.bar.n == n and progress.bar.total == n
-    assert "generate" in term.text and "100%" in term.text and "sample/s" in term.text
+    # (tqdm redraws at most every 0.1 s, and a closed bar clears its line: the first draw)
+    assert "generate:" in term.text and "sample/s" in term.text
     # a short run (within the delay) shows nothing, nor does a non-terminal stderr
     term = _Terminal()
     monkeypatch.setattr(cli.sys, "stderr", term)
