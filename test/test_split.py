@@ -106,6 +106,52 @@ def test_split_by_size(tmp_path, run, storage):
     assert sizes[-1] <= limit_mb * 1e6 + biggest + 256 * 1024
 
 
+@pytest.mark.parametrize("bound", [{"max_bag_duration_s": 7.0}, {"max_bag_size_mb": 1.3},
+                                   {"max_bag_duration_s": 20.0, "max_bag_size_mb": 2.0}])
+def test_batched_split_equals_message_by_message(tmp_path, run, monkeypatch, bound):
+    # write_bag splits an mcap window inside its array batches (io.mcap_batch); BagWriter's
+    # check before each message is the reference, byte for byte, with windows cut anywhere
+    from trajgen_ros.io import mcap_batch
+    gen, topics = run
+    cuts = np.linspace(topics[1].timestamps[0], topics[1].timestamps[-1] + 1, 11)
+    wins = [[messages.EncodedTopic(tp.topic, tp.msgtype, tp.timestamps[sel],
+                                   [tp.data[i] for i in np.flatnonzero(sel)])
+             for tp in topics for sel in [(tp.timestamps >= lo) & (tp.timestamps < hi)]]
+            for lo, hi in zip(cuts[:-1], cuts[1:])]
+    wins[0][0] = topics[0]                        # the metadata message (stamp = start)
+    batched = bag.write_bag(tmp_path / "batched" / "b", wins, **bound)
+    with monkeypatch.context() as mp:
+        mp.setattr(mcap_batch, "supports", lambda writer: False)
+        loop = bag.write_bag(tmp_path / "loop" / "b", wins, **bound)
+    files = {p.name: p.read_bytes() for p in sorted(batched.iterdir())}
+    assert len(files) > 3
+    assert files == {p.name: p.read_bytes() for p in sorted(loop.iterdir())}
+
+
+@pytest.mark.parametrize("short", [0, 1])
+def test_size_split_at_exactly_the_bound(tmp_path, monkeypatch, short):
+    # a file that reaches the bound exactly ends there; one byte short, it takes the next
+    # message too -- batched and message by message alike
+    from trajgen_ros.io import mcap_batch
+    probe = BagWriter(tmp_path / "probe", max_bag_size_mb=0.5).open()
+    probe.add_topic("/s", messages.STRING)
+    start = probe._file_size()                     # header, schema and channel records
+    probe.close()
+    first = 500_000 - short - start - 31           # a message record is 31 bytes + data
+    data = [b"a" * first, b"b" * 10, b"c" * 20]
+    topic = messages.EncodedTopic("/s", messages.STRING, np.array([1, 2, 3]), data)
+    out = {}
+    for how in ("batched", "loop"):
+        with monkeypatch.context() as mp:
+            if how == "loop":
+                mp.setattr(mcap_batch, "supports", lambda writer: False)
+            out[how] = bag.write_bag(tmp_path / how / "b", [topic], max_bag_size_mb=0.5)
+    files = {p.name: p.read_bytes() for p in sorted(out["batched"].iterdir())}
+    assert files == {p.name: p.read_bytes() for p in sorted(out["loop"].iterdir())}
+    counts = [f["message_count"] for f in _info(out["batched"])["files"]]
+    assert counts == ([1, 2] if short == 0 else [2, 1])
+
+
 def test_generate_split_options_and_window_invariance(tmp_path, capsys):
     outs = []
     for window in ("1", None):

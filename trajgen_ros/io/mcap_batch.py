@@ -98,7 +98,7 @@ def _index_as_arrays(storage):
     storage._index_as_arrays = True
 
 
-def write_batch(writer, channel_ids, stamps, data):
+def write_batch(writer, channel_ids, stamps, data, *, max_ns=None, max_bytes=None):
     """
     Write messages, in the order given, into the open mcap storage of ``writer``.
 
@@ -115,13 +115,23 @@ def write_batch(writer, channel_ids, stamps, data):
         Log (= publish) time of each message [ns], >= 0.
     data : list of bytes (M,)
         The serialized messages.
+    max_ns, max_bytes : int, optional
+        File bounds of a split bag (``io.writer.BagWriter``): stop before the first message
+        that finds the file holding messages and its first stamp ``max_ns`` or more before
+        the message's, or the file (written and pending bytes) ``max_bytes`` or larger.
+
+    Returns
+    -------
+    int
+        Messages written: ``M``, or fewer when a bound stops the batch (the caller starts
+        the next file and writes the rest).
     """
     storage = writer.storage
     if not getattr(storage, "_index_as_arrays", False):
         _index_as_arrays(storage)
     m = len(data)
     if m == 0:
-        return
+        return 0
     channel_ids = np.asarray(channel_ids, dtype=np.int64)
     stamps = np.asarray(stamps, dtype=np.int64)
     lengths = np.fromiter(map(len, data), dtype=np.int64, count=m)
@@ -134,6 +144,7 @@ def write_batch(writer, channel_ids, stamps, data):
     head["publish_time"] = stamps
     sizes = lengths + _HEAD_SIZE
     ends = np.cumsum(sizes)                         # end of each record from the batch start
+    bounded = max_ns is not None or max_bytes is not None
 
     a = 0
     while a < m:
@@ -143,28 +154,54 @@ def write_batch(writer, channel_ids, stamps, data):
         # first message after which the chunk holds more than CHUNK_BYTES: it closes there
         k = max(a, int(np.searchsorted(ends, CHUNK_BYTES - pos + before, side="right")))
         b = min(k + 1, m)
-        parts = [None] * (2 * (b - a))
-        heads = head[a:b].tobytes()                 # bytes slices: cheaper than memoryviews
-        parts[0::2] = [heads[i:i + _HEAD_SIZE] for i in range(0, len(heads), _HEAD_SIZE)]
-        parts[1::2] = data[a:b]
-        chunk.bio.write(b"".join(parts))
-        ids, ts = channel_ids[a:b], stamps[a:b]
-        offsets = pos + (ends[a:b] - sizes[a:b] - before)
-        cids, first = np.unique(ids, return_index=True)
-        for cid in cids[np.argsort(first)].tolist():
-            sel = ids == cid
-            chunk.msgs[cid].append((ts[sel], offsets[sel]))
-            storage.channel_stats[cid] += int(np.count_nonzero(sel))
-        lo, hi = int(ts.min()), int(ts.max())
-        chunk.message_start_time = min(lo, chunk.message_start_time)
-        chunk.message_end_time = max(hi, chunk.message_end_time)
-        storage.message_start_time = min(lo, storage.message_start_time)
-        storage.message_end_time = max(hi, storage.message_end_time)
-        if b == k + 1:                              # the last message crossed the limit
-            storage.close_chunk()
+        stop = False
+        if bounded:
+            # the state the per-message writer checks before each message m of a .. b-1
+            held = sum(writer.counts.values()) + np.arange(b - a) > 0
+            due = np.zeros(b - a, dtype=bool)
+            if max_ns is not None:
+                first_ts = np.minimum.accumulate(np.concatenate(
+                    ([writer.min_timestamp], stamps[a:b - 1])))
+                due |= stamps[a:b] - first_ts >= max_ns
+            if max_bytes is not None:
+                size = storage.bio.tell() + pos + np.concatenate(
+                    ([0], ends[a:b - 1] - before))
+                due |= size >= max_bytes
+            hit = np.flatnonzero(held & due)
+            if hit.size:
+                b, stop = a + int(hit[0]), True
+        if b > a:
+            _append(writer, storage, chunk, head, data, channel_ids, stamps, sizes, ends,
+                    a, b, pos, before)
+            if not stop and b == k + 1:             # the last message crossed the limit
+                storage.close_chunk()
+        if stop:
+            return b
         a = b
-    cids, counts = np.unique(channel_ids, return_counts=True)
-    for cid, n in zip(cids.tolist(), counts.tolist()):
-        writer.counts[cid] += n
-    writer.min_timestamp = min(int(stamps.min()), writer.min_timestamp)
-    writer.max_timestamp = max(int(stamps.max()), writer.max_timestamp)
+    return m
+
+
+def _append(writer, storage, chunk, head, data, channel_ids, stamps, sizes, ends, a, b, pos,
+            before):
+    """Messages ``a .. b-1`` of a batch into the pending chunk (and the statistics)."""
+    parts = [None] * (2 * (b - a))
+    heads = head[a:b].tobytes()                     # bytes slices: cheaper than memoryviews
+    parts[0::2] = [heads[i:i + _HEAD_SIZE] for i in range(0, len(heads), _HEAD_SIZE)]
+    parts[1::2] = data[a:b]
+    chunk.bio.write(b"".join(parts))
+    ids, ts = channel_ids[a:b], stamps[a:b]
+    offsets = pos + (ends[a:b] - sizes[a:b] - before)
+    cids, first, counts = np.unique(ids, return_index=True, return_counts=True)
+    for j in np.argsort(first).tolist():
+        cid = int(cids[j])
+        sel = ids == cid
+        chunk.msgs[cid].append((ts[sel], offsets[sel]))
+        storage.channel_stats[cid] += int(counts[j])
+        writer.counts[cid] += int(counts[j])
+    lo, hi = int(ts.min()), int(ts.max())
+    chunk.message_start_time = min(lo, chunk.message_start_time)
+    chunk.message_end_time = max(hi, chunk.message_end_time)
+    storage.message_start_time = min(lo, storage.message_start_time)
+    storage.message_end_time = max(hi, storage.message_end_time)
+    writer.min_timestamp = min(lo, writer.min_timestamp)
+    writer.max_timestamp = max(hi, writer.max_timestamp)

@@ -615,24 +615,32 @@ def _write_window(writer, window, types, qos, depth):
         return
     stamps, which, index = m.time_order(window)
     raw = writer._writer
-    if writer.split:
-        # the file may end at any message: BagWriter.write checks before each
-        names = [_abs(e.topic) for e in window]
-        datas = [e.data for e in window]
-        for i, j, st in zip(which.tolist(), index.tolist(), stamps.tolist()):
-            if not writer.write(names[i], st, datas[i][j]):
-                raise OSError(writer.error or "the bag was closed")
-        return
-    conns = [writer._connections[_abs(e.topic)] for e in window]
+    names = [_abs(e.topic) for e in window]
     if mcap_batch.supports(raw):
         # the window's messages in time order, gathered without a Python loop per message
         flat = list(itertools.chain.from_iterable(e.data for e in window))
         first = np.cumsum([0] + [len(e) for e in window[:-1]])
         data = list(map(flat.__getitem__, (first[which] + index).tolist()))
         del flat
-        ids = np.array([c.id for c in conns], dtype=np.int64)[which]
-        mcap_batch.write_batch(raw, ids, stamps, data)
+        done = 0
+        while True:                      # a split bag: file after file
+            ids = np.array([writer._connections[t].id for t in names], dtype=np.int64)[which]
+            done += mcap_batch.write_batch(writer._writer, ids[done:], stamps[done:],
+                                           data[done:], max_ns=writer._max_ns,
+                                           max_bytes=writer._max_bytes)
+            if done == len(data):
+                break
+            if not writer._next_file():
+                raise OSError(writer.error or "the bag was closed")
+    elif writer.split:
+        # the file may end at any message: BagWriter.write checks before each
+        datas = [e.data for e in window]
+        for i, j, st in zip(which.tolist(), index.tolist(), stamps.tolist()):
+            if not writer.write(names[i], st, datas[i][j]):
+                raise OSError(writer.error or "the bag was closed")
+        return
     else:
+        conns = [writer._connections[t] for t in names]
         datas = [e.data for e in window]
         write = raw.write
         # plain Python lists: numpy scalar indexing per message costs more than the write
