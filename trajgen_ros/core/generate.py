@@ -64,7 +64,8 @@ class Window:
     ideal_imu : the same increments before the sensor error model.
     truth : truth samples j with ``j r`` in ``(k_a, k_b]`` (``r = imu_rate / truth_rate``,
         whole); window 0 also holds j = 0 (t = 0), the last window every truth sample left.
-    t_end : ``k_b dt`` [s], the end of the window (its last IMU stamp).
+    t_end : ``k_b dt`` [s], the end of the window: its last IMU stamp, computed as the
+        stamps are (``k_b / imu_rate``).
     """
 
     index: int
@@ -301,7 +302,8 @@ class GenerationStream:
             if hi > lo:
                 pieces.append(_slice_nav(p.truth, slice(lo - p.j_a, hi - p.j_a)))
         truth = pieces[0] if len(pieces) == 1 else _concat_nav(pieces)
-        return Window(index=index, imu=imu, ideal_imu=ideal, truth=truth, t_end=k_b * self.dt)
+        return Window(index=index, imu=imu, ideal_imu=ideal, truth=truth,
+                      t_end=k_b / self.imu_rate_hz)
 
 
 def _slice_nav(nav, sl):
