@@ -354,3 +354,15 @@ def test_peak_memory_does_not_grow_with_the_duration():
     long = _peak_iterating(1200.0)        # 60 blocks: 20x the samples
     print("tracemalloc peak iterating windows: 60 s", short, "B, 1200 s", long, "B")
     assert long <= 1.5 * short
+
+
+def test_one_plus_previous_blocks_must_be_consecutive():
+    from trajgen_ros.core.validation import ProgrammingError
+    stream = open_stream(_short(), inversion="one_plus_previous", ideal=True)
+    inc = IncrementStream(stream.trajectory, 100.0, "one_plus_previous")
+    inc.block(0, 50)
+    with pytest.raises(ProgrammingError, match="consecutive"):
+        inc.block(60, 100)
+    free = IncrementStream(stream.trajectory, 100.0, "exact")   # exact: any block, any order
+    late = free.block(60, 100)
+    assert late[0].shape == (40, 3) and not free.carries_state

@@ -23,6 +23,8 @@ Three methods (``INVERSIONS``):
     times, times the period.
 
 All return RFU increments of shape (N, 3); :func:`increments` converts to FLU.
+:class:`IncrementStream` gives the FLU increments of a run block by block (what
+:mod:`.generate` streams), the ``one_plus_previous`` recursion carried across blocks.
 """
 
 import math
