@@ -159,3 +159,11 @@ def pytest_collection_modifyitems(config, items):
         item.add_marker(getattr(pytest.mark, _listed(NEEDS, path, name) or layers[path]))
         if _listed(SLOW, path, name):
             item.add_marker(pytest.mark.slow)
+
+
+def pytest_terminal_summary(terminalreporter):
+    """Print how many cases each property-based surface tried (test_fuzz, test_scenario)."""
+    from fuzz_counts import CASES
+    if CASES:
+        terminalreporter.write_line("property-based cases tried: " + ", ".join(
+            f"{k} {v}" for k, v in sorted(CASES.items())))

@@ -292,7 +292,8 @@ BAD = [
     ("compare-without-ins", ["compare", "{B}"], "BAG", "has no topic /ins/odom"),
     ("json-unwritable", ["compare", "{I}", "--json", "{D}/afile/s.json"], "--json",
      "cannot write"),
-    ("plot-unwritable", ["compare", "{I}", "--plot", "{D}/afile"], "--plot", "cannot write"),
+    ("plot-unwritable", ["compare", "{I}", "--plot", "{D}/afile"], "--plot",
+     "exists and is not a folder"),
 ]
 
 

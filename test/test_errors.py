@@ -440,8 +440,9 @@ def test_every_key_converts_by_its_units_definition(sensor):
             continue
         prefix = next(p for p in _PREFIXES if key.startswith(p + "_"))
         unit = key[len(prefix) + 1:]
-        expected = 0.5 * UNIT_SI[unit] / (GM_ADEV_PEAK if prefix == "bias_instability" else 1.0)
-        assert _si_of(sensor, key, 0.5) == pytest.approx(expected, rel=1e-15, abs=0), key
+        # 0.004 of every unit is within every plausibility bound (arw_rad_rts <= 0.1, ...)
+        expected = 0.004 * UNIT_SI[unit] / (GM_ADEV_PEAK if prefix == "bias_instability" else 1.0)
+        assert _si_of(sensor, key, 0.004) == pytest.approx(expected, rel=1e-15, abs=0), key
     with pytest.raises(InputError, match="^sensor: must be one of gyro, accel"):
         unit_keys("magnetometer")
 

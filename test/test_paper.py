@@ -243,4 +243,4 @@ def test_cli_paper_bad_output(tmp_path, capsys):
     afile.write_text("x")
     assert cli.main(["paper", "-o", str(afile)]) == 2
     err = capsys.readouterr().err.strip().splitlines()
-    assert err == [f"trajgen: error: output: exists and is not a folder, got '{afile}'"]
+    assert err == [f"trajgen: error: --output: exists and is not a folder, got '{afile}'"]

@@ -6,6 +6,7 @@ import math
 import numpy as np
 import pytest
 import yaml
+from fuzz_counts import CASES
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
@@ -150,6 +151,7 @@ def mutated(draw):
 @given(mutated())
 def test_mutated_scenarios_never_traceback(data):
     """Every mutated scenario either builds or raises one InputError (no other exception)."""
+    CASES["scenario_mapping"] += 1
     try:
         traj = Trajectory(parse_scenario(data))
     except InputError as exc:

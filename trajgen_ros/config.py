@@ -22,6 +22,7 @@ import sys
 from pathlib import Path
 
 from trajgen_ros.core.validation import InputError
+from trajgen_ros.paths import check_text, kind_of
 
 PACKAGE = "trajgen_ros"
 _PKG_DIR = Path(__file__).resolve().parent
@@ -111,9 +112,12 @@ def scenario_path(name_or_path, *, field="scenario"):
         raise InputError(field, "must be a scenario file path or a shipped scenario name",
                          name_or_path)
     text = os.fspath(name_or_path)
-    path = Path(text).expanduser()
+    path = check_text(text, field)
     if path.is_file():
         return path
+    kind = kind_of(path)
+    if kind is not None:     # a FIFO would block the read forever
+        raise InputError(field, f"must be a scenario file; it is {kind}", text)
     is_name = isinstance(name_or_path, str) and "/" not in text and os.sep not in text
     if is_name:
         stem = text[:-5] if text.endswith(".yaml") else text

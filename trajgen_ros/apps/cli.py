@@ -277,9 +277,34 @@ COMMANDS = {"generate": cmd_generate, "ins": cmd_ins, "compare": cmd_compare,
             "reindex": cmd_reindex, "paper": cmd_paper, "proof": cmd_proof, "demo": cmd_demo}
 
 
+#: (command, argument) -> (how its path is checked before the command runs, field name)
+PATH_ARGS = {
+    ("generate", "output"): ("new_bag", "--output"), ("ins", "output"): ("new_bag", "--output"),
+    ("ins", "input"): ("bag", "IN_BAG"), ("compare", "bag"): ("bag", "BAG"),
+    ("compare", "json_file"): ("new_file", "--json"),
+    ("compare", "plot_dir"): ("out_dir", "--plot"), ("reindex", "bag"): ("bag", "BAG"),
+    ("paper", "output"): ("out_dir", "--output"), ("proof", "output"): ("out_dir", "--output"),
+    ("demo", "output"): ("out_dir", "--output"),
+}
+
+
+def check_path_args(args):
+    """Every path argument of ``args`` checked (:mod:`trajgen_ros.paths`) before any work."""
+    from trajgen_ros import paths
+    from trajgen_ros.io.bagfiles import check_output_path
+    checks = {"new_bag": check_output_path, "new_file": paths.check_new_file,
+              "out_dir": paths.check_output_dir,
+              "bag": lambda v, f: paths.check_input(v, f, want="bag")}
+    for (command, dest), (how, field) in PATH_ARGS.items():
+        value = getattr(args, dest, None) if args.command == command else None
+        if value is not None:
+            checks[how](value, field)
+
+
 def main(argv=None):
     args = build_parser().parse_args(argv)
     try:
+        check_path_args(args)
         return COMMANDS[args.command](args)
     except InputError as exc:
         print(f"trajgen: error: {exc}", file=sys.stderr)

@@ -52,7 +52,11 @@ def to_float(value, path):
     if isinstance(value, bool) or value is None:
         raise InputError(path, "must be a number", value)
     if isinstance(value, (int, float)):
-        x = float(value)
+        try:
+            x = float(value)
+        except OverflowError:       # an integer beyond float64 (1e400 written out)
+            raise InputError(path, "must be finite (the integer is beyond float64)",
+                             value) from None
     elif isinstance(value, str) and len(value) <= 200:
         try:
             x = _eval_expr(ast.parse(value.strip(), mode="eval"))

@@ -20,9 +20,11 @@ import numpy as np
 
 from .fields import DEG, Fields, to_float
 from .segments import parse_segment
+from .segments.common import PLAUSIBLE
 from .validation import InputError
 
-__all__ = ["DEG", "MAX_IMU_SAMPLES", "MAX_RATE_HZ", "MIN_RATE_HZ", "Scenario", "check_truth_rate",
+__all__ = ["DEG", "MAX_IMU_SAMPLES", "MAX_RATE_HZ", "MIN_RATE_HZ", "PLAUSIBLE", "Scenario",
+           "check_truth_rate",
            "load_scenario_file", "parse_scenario", "to_float", "with_rates"]
 
 #: Limits that keep generation bounded in time and memory (the per-segment cycle limits
@@ -227,6 +229,8 @@ def load_scenario_file(path):
             data = loader.construct_document(root) if root is not None else None
         finally:
             loader.dispose()
+    except InputError:
+        raise
     except _DuplicateKey as exc:
         raise InputError(exc.field, f"key given twice (line {exc.line})", exc.key) from None
     except yaml.YAMLError as exc:
@@ -236,4 +240,7 @@ def load_scenario_file(path):
                          str(path)) from None
     except RecursionError:
         raise InputError("scenario", "YAML nested too deeply", str(path)) from None
+    except ValueError as exc:   # an integer of more digits than Python converts (4300)
+        raise InputError("scenario", "a value cannot be read (" + " ".join(str(exc).split()[:12])
+                         + ")", str(path)) from None
     return parse_scenario(data, name=Path(path).stem, source=str(path))

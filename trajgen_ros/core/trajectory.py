@@ -13,10 +13,11 @@ from dataclasses import dataclass
 import numpy as np
 
 from . import MAT_RFU_FLU, earth
+from .cost import DEFAULT_MAX_COST_S, CostMeter
 from .position import PiecePosition
 from .rotation import mat_to_quat
 from .samples import NavStates, Origin
-from .scenario import MAX_IMU_SAMPLES
+from .scenario import MAX_IMU_SAMPLES, PLAUSIBLE
 from .segments import State
 from .validation import InputError
 
@@ -62,10 +63,16 @@ class Trajectory:
     Parameters
     ----------
     scenario : Scenario
+    max_cost_s : float or None
+        Refuse (InputError ``max_cost_s``) a scenario whose estimated generation cost
+        (:mod:`.cost`) exceeds this many seconds on the reference machine, before the costly
+        part of building it; None: no limit.
     """
 
-    def __init__(self, scenario):
+    def __init__(self, scenario, *, max_cost_s=DEFAULT_MAX_COST_S):
         self.scenario = scenario
+        meter = CostMeter(imu_rate_hz=scenario.imu_rate_hz, truth_rate_hz=scenario.truth_rate_hz,
+                          max_cost_s=max_cost_s)
         self.gravity_model = scenario.gravity_model
         self.earth_rate = scenario.earth_rate
         self.origin = Origin(scenario.lat0, scenario.lon0, scenario.h0)
@@ -80,7 +87,9 @@ class Trajectory:
             for pc in seg.pieces(state, scenario.gravity_model):
                 pc.t0 = t
                 self._check_length(t + pc.T, f"segments[{seg.index}]")
+                meter.add(pc, seg.path)
                 sol = self._integrate_position(pc, pos)
+                self._check_plausible(pc, sol, seg)
                 self._pos_solutions.append(sol)
                 self.pieces.append(pc)
                 self.segment_of_piece.append(seg.index)
@@ -88,6 +97,8 @@ class Trajectory:
                 pos = sol.sol(pc.T) if sol is not None else pos
                 state = State(pc.end_euler(), pc.end_velocity(), pos[0], pos[1], pos[2])
         self.duration = t
+        #: the estimated generation cost (:class:`.cost.Cost`)
+        self.cost = meter.cost
         self.starts = np.array([pc.t0 for pc in self.pieces])
         self.breakpoints = np.append(self.starts, t)
 
@@ -96,6 +107,36 @@ class Trajectory:
             raise InputError(where, "the scenario is too long: duration x imu_rate_hz exceeds "
                              f"{MAX_IMU_SAMPLES} samples (duration {t:.6g} s at "
                              f"{self.scenario.imu_rate_hz:g} Hz)", None, show_value=False)
+
+    #: points per piece at which :meth:`_check_plausible` samples the motion
+    PLAUSIBILITY_POINTS = 17
+
+    def _check_plausible(self, pc, sol, seg):
+        """
+        The motion of a piece within :data:`~.scenario.PLAUSIBLE` (body rate, acceleration,
+        speed, altitude), sampled at :attr:`PLAUSIBILITY_POINTS` points of the piece (the
+        segments bound their sinusoids' peaks themselves); a violation names the segment.
+        """
+        tau = np.linspace(0.0, pc.T, self.PLAUSIBILITY_POINTS)
+        _, w, v, a = pc.kinematics(tau)
+        h = sol.sol(tau)[2] if sol is not None else np.full(len(tau), self.origin.h)
+        label = getattr(pc, "label", "")
+        where = f"{seg.path} ({seg.type}{', ' + label if label and label != seg.type else ''})"
+        checks = (("body rate", np.degrees(np.linalg.norm(w, axis=1)), "deg/s", "body_rate_dps"),
+                  ("acceleration", np.linalg.norm(a, axis=1), "m/s^2", "accel_mps2"),
+                  ("speed", np.linalg.norm(v, axis=1), "m/s", "speed_mps"))
+        for what, x, unit, key in checks:
+            peak = float(np.max(x))
+            if not peak <= PLAUSIBLE[key]:
+                raise InputError(where, f"the {what} reaches {peak:.3g} {unit}, above the "
+                                 f"plausibility bound {PLAUSIBLE[key]:g} {unit} (README, "
+                                 "'Scenario reference')", None, show_value=False)
+        lo, hi = PLAUSIBLE["h_m"]
+        bad = (h < lo) | (h > hi) | ~np.isfinite(h)
+        if np.any(bad):
+            raise InputError(where, f"the altitude reaches {float(h[bad][0]):.6g} m, outside the "
+                             f"plausibility bounds [{lo:g}, {hi:g}] m (README, 'Scenario "
+                             "reference')", None, show_value=False)
 
     # ------------------------------------------------------------------ position
     def _integrate_position(self, pc, pos0):

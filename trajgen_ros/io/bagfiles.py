@@ -27,6 +27,7 @@ from rosbags.rosbag2 import ReaderError, StoragePlugin, WriterError
 from rosbags.typesys import Stores, get_typestore
 
 from trajgen_ros.core.validation import InputError
+from trajgen_ros.paths import check_text, kind_of
 from trajgen_ros.io import messages as m
 
 __all__ = ["STORAGES", "BAG_VERSION", "DEFAULT_QOS_DEPTH", "DURATION_INFINITE", "READ_ERRORS",
@@ -47,7 +48,8 @@ DURATION_INFINITE = QosTime(9223372036, 854775807)
 #: and finds these): a truncated or overwritten mcap gives struct.error or OverflowError, a
 #: damaged topic table UnicodeDecodeError or KeyError, a damaged sqlite3 page apsw.Error.
 READ_ERRORS = (ReaderError, OSError, struct.error, OverflowError, UnicodeDecodeError,
-               LookupError, apsw.Error, sqlite3.Error)    # sqlite3: io.recover's own reading
+               LookupError, apsw.Error, sqlite3.Error,    # sqlite3: io.recover's own reading
+               MemoryError)   # a corrupt record length: rosbags asks read() for exabytes
 #: What rosbags raises when it cannot create or write a bag: its own WriterError (the folder
 #: exists), OSError (mkdir, the mcap file), sqlite3.Error (the sqlite3 database).
 WRITE_ERRORS = (WriterError, OSError, sqlite3.Error)
@@ -165,20 +167,17 @@ def check_output_path(path, field="output"):
     InputError
         ``field``: the path exists (never overwritten), is empty, or lies under a file.
     """
-    try:
-        path = Path(path)
-    except TypeError:
-        raise InputError(field, "must be a path", path) from None
-    if not str(path).strip():
-        raise InputError(field, "must be a non-empty path", str(path))
+    path = check_text(path, field)
     if path.exists() or path.is_symlink():
         raise InputError(field, "already exists; refusing to overwrite it", str(path))
     parent = path.parent
     while not parent.exists() and parent != parent.parent:
         parent = parent.parent
     if not parent.is_dir():
-        raise InputError(field, f"cannot create a bag under {parent} (not a directory)",
-                         str(path))
+        raise InputError(field, f"cannot create a bag under {parent} ({kind_of(parent)}, not "
+                                "a directory)", str(path))
+    if not os.access(parent, os.W_OK | os.X_OK):
+        raise InputError(field, f"cannot create a bag: {parent} is not writable", str(path))
     return path
 
 

@@ -6,6 +6,7 @@ order of the .msg files).  No rclpy.
 """
 
 import math
+import re
 from dataclasses import dataclass
 from fractions import Fraction
 from functools import lru_cache
@@ -57,6 +58,11 @@ _COV_DIAGONAL_KNOWN = 2
 _INT32_MAX = 2 ** 31 - 1
 
 
+#: A frame id by the ROS 2 name rules (tokens of ``[A-Za-z0-9_]`` not starting with a digit,
+#: joined by single ``/``) without the leading ``/`` that tf2 rejects.
+FRAME_ID = re.compile(r"[A-Za-z_][A-Za-z0-9_]*(/[A-Za-z_][A-Za-z0-9_]*)*")
+
+
 @dataclass(frozen=True)
 class Frames:
     """Frame ids of the emitted messages."""
@@ -70,6 +76,10 @@ class Frames:
             value = getattr(self, name)
             if not isinstance(value, str) or not value or "\x00" in value:
                 raise InputError(f"frames.{name}", "must be a non-empty string", value)
+            if len(value) > 255 or not FRAME_ID.fullmatch(value):
+                raise InputError(f"frames.{name}", "must be a ROS frame id: names of letters, "
+                                 "digits and '_' (not starting with a digit) joined by '/', "
+                                 "no leading '/' (tf2), at most 255 characters", value)
 
 
 @dataclass(frozen=True)

@@ -414,6 +414,6 @@ def recover(path, *, field="bag"):
     except InputError as err:
         raise InputError(field, err.message if hasattr(err, "message") else str(err),
                          str(file)) from None
-    except (OSError, sqlite3.Error) as err:
+    except (OSError, sqlite3.Error, UnicodeDecodeError, struct.error, MemoryError) as err:
         raise InputError(field, "not a readable rosbag2 bag (" + type(err).__name__ + ": "
                          + " ".join(str(err).split()) + ")", str(file)) from None

@@ -26,12 +26,14 @@ import sys
 import time
 
 import rclpy
+import yaml
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.signals import SignalHandlerOptions
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
 from trajgen_ros.core.validation import InputError
+from trajgen_ros.paths import check_input
 from trajgen_ros.ros.params import (Param, declare_parameters, help_text,  # noqa: F401
                                     warn_unknown_overrides)
 
@@ -316,6 +318,40 @@ class TrajgenNode(Node):
         self._finished = True
 
 
+def _check_ros_args(argv):
+    """Every ``--params-file`` of the command line a readable regular file (rcl would block
+    forever on a FIFO and report a missing file as a traceback)."""
+    args = argv[argv.index("--ros-args"):] if "--ros-args" in argv else []
+    for i, arg in enumerate(args):
+        if arg == "--params-file" and i + 1 < len(args):
+            _check_params_file(args[i + 1])
+
+
+#: Largest ``--params-file`` read [bytes].
+MAX_PARAMS_FILE_BYTES = 1_000_000
+
+
+def _check_params_file(path):
+    """A ROS 2 parameters file: YAML mapping node names (or ``/**``) to ``ros__parameters``."""
+    p = check_input(path, "--params-file", want="file")
+    if p.stat().st_size > MAX_PARAMS_FILE_BYTES:
+        raise InputError("--params-file", f"is larger than {MAX_PARAMS_FILE_BYTES} bytes", path)
+    try:
+        data = yaml.safe_load(p.read_text(encoding="utf-8"))
+    except (OSError, UnicodeDecodeError, yaml.YAMLError, RecursionError, ValueError) as err:
+        mark = getattr(err, "problem_mark", None)
+        where = f" at line {mark.line + 1}" if mark else ""
+        raise InputError("--params-file", f"cannot be read as YAML{where} "
+                         f"({type(err).__name__})", path) from None
+    shape = "must map node names to {ros__parameters: {name: value}}"
+    if not isinstance(data, dict) or not data:
+        raise InputError("--params-file", shape, path)
+    for node, section in data.items():
+        if not isinstance(section, dict) or not (
+                "ros__parameters" in section or all(isinstance(v, dict) for v in section.values())):
+            raise InputError("--params-file", f"{shape}; entry {str(node)[:40]!r} does not", path)
+
+
 def run_node(node_class, args=None, *, name=None, description=""):
     """
     Run one node in its own process until it is done, SIGINT or SIGTERM.
@@ -356,7 +392,18 @@ def run_node(node_class, args=None, *, name=None, description=""):
     def on_signal(signum, frame):
         stop.append(signum)
 
-    rclpy.init(args=argv, signal_handler_options=SignalHandlerOptions.NO)
+    logger_name = name or node_class.__name__
+    try:
+        _check_ros_args(argv)
+        try:
+            rclpy.init(args=argv, signal_handler_options=SignalHandlerOptions.NO)
+        except RuntimeError as err:      # rcl's RCLError: a params file it cannot parse, ...
+            text = " ".join(str(err).split())
+            text = text.split(", at /")[0].replace("failed to initialize rcl: ", "")
+            raise InputError("--ros-args", text, show_value=False) from None
+    except InputError as err:
+        print(f"[ERROR] [{logger_name}]: {err}", file=sys.stderr)
+        return EXIT_BAD_INPUT
     previous = {s: signal.signal(s, on_signal) for s in (signal.SIGINT, signal.SIGTERM)}
     node = None
     code = 0

@@ -86,7 +86,7 @@ from .discretize import GM_ADEV_PEAK
 from .model import SENSORS, TERMS, ImuErrorModel, SensorErrors
 from .presets import PRESETS
 
-__all__ = ["G_STD", "MAX_MISALIGNMENT", "MAX_SCALE_FACTOR", "UNITS", "parse_error_model",
+__all__ = ["G_STD", "MAX_MISALIGNMENT", "MAX_SCALE_FACTOR", "PLAUSIBLE_MAX", "UNITS", "parse_error_model",
            "unit_keys"]
 
 #: Standard gravity [m/s^2], the datasheet unit ``g``.
@@ -96,6 +96,19 @@ _DEG = math.pi / 180.0
 MAX_MISALIGNMENT = 0.1
 #: Largest |scale factor error| accepted [-] (10 %).
 MAX_SCALE_FACTOR = 0.1
+#: Plausibility bounds [SI] of the magnitude terms, per sensor: a value beyond one is a typo
+#: (a unit slip of 10^3 or more), not an IMU.  Each is at least 30x the worst consumer-MEMS
+#: datasheet value of its kind: gyro bias / turn-on / Gauss-Markov 1 rad/s (57 deg/s),
+#: ARW 0.1 rad/sqrt(s) (344 deg/sqrt(h)), rate random walk 0.1 rad/s/sqrt(s), g-sensitivity
+#: 0.01 rad/s per m/s^2 (56 deg/s/g), quantum 0.01 rad, range 1e4 rad/s; accelerometer bias /
+#: turn-on / Gauss-Markov 100 m/s^2 (10 g), VRW 1 m/s/sqrt(s), acceleration random walk
+#: 1 m/s^2/sqrt(s), quantum 1 m/s, range 1e5 m/s^2; Gauss-Markov correlation time 1e9 s.
+PLAUSIBLE_MAX = {
+    "gyro": {"bias": 1.0, "turn_on_bias": 1.0, "gm_sigma": 1.0, "white": 0.1, "rw": 0.1,
+             "g_sensitivity": 0.01, "quantum": 0.01, "range": 1e4, "gm_tau": 1e9},
+    "accel": {"bias": 100.0, "turn_on_bias": 100.0, "gm_sigma": 100.0, "white": 1.0,
+              "rw": 1.0, "quantum": 1.0, "range": 1e5, "gm_tau": 1e9},
+}
 
 #: Unit suffix of a key -> factor to SI (``None``: the value is a direction-cosine matrix).
 UNITS = {
@@ -194,8 +207,15 @@ def _is_number(v):
 
 def _number(v, path):
     if isinstance(v, str):
-        raise InputError(path, "must be a number; the unit goes in the key "
-                               "(e.g. bias_deg_h: 0.5), not in the value", v)
+        # YAML 1.1 reads 1.0e30 (no sign in the exponent) as a string: a number all the same
+        try:
+            number = float(v.strip()) if len(v) <= 64 else None
+        except ValueError:
+            number = None
+        if number is None:
+            raise InputError(path, "must be a number; the unit goes in the key "
+                                   "(e.g. bias_deg_h: 0.5), not in the value", v)
+        v = number
     if not _is_number(v):
         raise InputError(path, "must be a number", v)
     v = float(v)
@@ -242,10 +262,10 @@ def _to_si(sensor, key, value, path):
     if kind == "mis":
         return term, _misalignment(value, factor, path)
     if kind == "gsens":
-        if _is_matrix_like(value):
-            return term, _matrix(value, path) * factor
-        vec, _ = _vector(value, path)
-        return term, np.diag(vec * factor)
+        gs = (_matrix(value, path) if _is_matrix_like(value)
+              else np.diag(_vector(value, path)[0])) * factor
+        _check_plausible(sensor, term, key, float(np.max(np.abs(gs))), factor, path, value)
+        return term, gs
     vec, elems = _vector(value, path)
     for epath, orig, x in elems:
         if kind == "nonneg" and x < 0.0:
@@ -255,7 +275,20 @@ def _to_si(sensor, key, value, path):
         if kind == "sf" and abs(x * factor) > MAX_SCALE_FACTOR:
             raise InputError(epath, f"scale-factor error must be within +-{MAX_SCALE_FACTOR:g} "
                                     f"(10 %)", orig)
+        _check_plausible(sensor, term, key, abs(x * factor), factor, epath, orig)
     return term, vec * factor
+
+
+_A_SENSOR = {"gyro": "a gyro", "accel": "an accelerometer"}
+
+
+def _check_plausible(sensor, term, key, si, factor, path, orig):
+    """``si`` (a magnitude in SI) within :data:`PLAUSIBLE_MAX`, else an error in the key's unit."""
+    bound = PLAUSIBLE_MAX[sensor].get(term)
+    if bound is not None and si > bound:
+        raise InputError(path, f"is implausible for {_A_SENSOR[sensor]}: {key} at most "
+                               f"{bound / factor:.3g} ({bound:g} in SI units; README, "
+                               f"'Scenario reference')", orig)
 
 
 def _misalignment(value, factor, path):

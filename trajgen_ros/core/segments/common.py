@@ -17,6 +17,12 @@ from .base import meta
 
 #: An oscillating segment may hold at most this many cycles (bounds time and memory).
 MAX_CYCLES_PER_SEGMENT = 1_000_000
+#: Physical plausibility of the motion anywhere on the run (checked piece by piece when the
+#: trajectory is built): a value beyond one is a typo or a units slip, not a vehicle.  Body
+#: rate 20000 deg/s (55 rev/s, a spinning projectile), acceleration 2e4 m/s^2 (2000 g),
+#: speed 1e4 m/s, ellipsoidal height [-1e4, 1e5] m (where normal gravity holds).
+PLAUSIBLE = {"body_rate_dps": 20000.0, "accel_mps2": 2e4, "speed_mps": 1e4,
+             "h_m": (-1e4, 1e5)}
 #: Body-frame accelerations (paddling, custom) are integrated numerically with the position,
 #: at a cost per oscillation cycle: their cycle count is capped lower.
 MAX_BODY_ACCEL_CYCLES = 20_000

@@ -6,8 +6,10 @@ from dataclasses import dataclass, field
 from .. import earth
 from ..fields import DEG
 from ..motion import EulerPiece, NoseVelocity
+from ..validation import InputError
 from .base import Segment, register
-from .common import DURATION, HEADING_CHANGE, ZERO, Quantity, const, nose_start, require_nonzero
+from .common import (DURATION, HEADING_CHANGE, PLAUSIBLE, ZERO, Quantity, const, nose_start,
+                     require_nonzero)
 
 BANK = Quantity("bank_deg", "rad", lo=-90, hi=90, lo_open=True, hi_open=True, scale=DEG)
 ROLL_RATE = Quantity("roll_rate_dps", "rad/s", lo=0, lo_open=True, hi=3600, scale=DEG)
@@ -66,6 +68,12 @@ class Turn(Segment):
         bank, rate = self.bank, self.roll_rate
         g = float(earth.gravity_magnitude(state.lat, state.h, gravity_model))
         psi_dot = -g * math.tan(bank) / speed  # (eq. 4, sign: turn toward the lowered wing)
+        bound = PLAUSIBLE["body_rate_dps"]
+        if abs(psi_dot) / DEG > bound:
+            raise InputError(f"{self.path}.{BANK.key}", f"at {speed:.3g} m/s this bank turns at "
+                             f"g tan(bank) / V = {abs(psi_dot) / DEG:.3g} deg/s, above the "
+                             f"plausibility bound {bound:g} deg/s (README, 'Scenario "
+                             "reference')", self.bank / DEG)
         t_roll = abs(bank) / rate
         t_turn = self.turn_duration
         if t_turn is None:
