@@ -18,6 +18,7 @@ from typing import Iterator
 
 import numpy as np
 
+from .cost import DEFAULT_MAX_COST_S
 from .imu import INVERSIONS, IncrementStream
 from .samples import ImuSamples, NavStates, Origin
 from .scenario import Scenario, with_rates
@@ -325,7 +326,8 @@ def _concat_imu(parts, dt, gyro_var, accel_var):
 
 
 def open_stream(scenario, *, inversion="exact", ideal=False, seed=0, imu_rate_hz=None,
-                truth_rate_hz=None, error_model=None, block_samples=None) -> GenerationStream:
+                truth_rate_hz=None, error_model=None, block_samples=None,
+                max_cost_s=DEFAULT_MAX_COST_S) -> GenerationStream:
     """
     A generation run of a scenario as a stream of time windows.
 
@@ -344,6 +346,9 @@ def open_stream(scenario, *, inversion="exact", ideal=False, seed=0, imu_rate_hz
     block_samples : int, optional
         IMU samples per computation block (default :data:`BLOCK_SAMPLES`; the numbers
         depend on it at rounding level, on the window size not at all).
+    max_cost_s : float or None
+        Refuse a scenario whose estimated cost (:mod:`.cost`, ``stream.trajectory.cost``)
+        exceeds this many seconds, before the costly work; None: no limit.
 
     Returns
     -------
@@ -352,7 +357,8 @@ def open_stream(scenario, *, inversion="exact", ideal=False, seed=0, imu_rate_hz
     Raises
     ------
     InputError
-        An unknown inversion, a bad seed or rate, or a scenario shorter than two IMU samples.
+        An unknown inversion, a bad seed or rate, a scenario shorter than two IMU samples, or
+        one that would cost more than ``max_cost_s``.
     """
     if inversion not in INVERSIONS:
         raise InputError("inversion", f"must be one of {list(INVERSIONS)}", inversion)
@@ -362,7 +368,7 @@ def open_stream(scenario, *, inversion="exact", ideal=False, seed=0, imu_rate_hz
     if error_model is None:
         from .errors import parse_error_model
         error_model = parse_error_model(None if ideal else sc.imu_errors, field="imu_errors")
-    traj = Trajectory(sc)
+    traj = Trajectory(sc, max_cost_s=max_cost_s)
     if traj.sample_count(sc.imu_rate_hz) < 2:
         raise InputError("segments", "the scenario is shorter than two IMU samples "
                          f"({traj.duration:.6g} s at {sc.imu_rate_hz:g} Hz)", None, show_value=False)
@@ -371,7 +377,7 @@ def open_stream(scenario, *, inversion="exact", ideal=False, seed=0, imu_rate_hz
 
 
 def generate(scenario, *, inversion="exact", ideal=False, seed=0, imu_rate_hz=None,
-             truth_rate_hz=None, error_model=None):
+             truth_rate_hz=None, error_model=None, max_cost_s=DEFAULT_MAX_COST_S):
     """
     Truth and IMU data for a scenario: the windows of :func:`open_stream` collected.
 
@@ -387,6 +393,8 @@ def generate(scenario, *, inversion="exact", ideal=False, seed=0, imu_rate_hz=No
         Overrides of the scenario's rates.
     error_model : ImuErrorModel, optional
         Overrides the scenario's ``imu_errors``.
+    max_cost_s : float or None
+        See :func:`open_stream`.
 
     Returns
     -------
@@ -394,7 +402,7 @@ def generate(scenario, *, inversion="exact", ideal=False, seed=0, imu_rate_hz=No
     """
     stream = open_stream(scenario, inversion=inversion, ideal=ideal, seed=seed,
                          imu_rate_hz=imu_rate_hz, truth_rate_hz=truth_rate_hz,
-                         error_model=error_model)
+                         error_model=error_model, max_cost_s=max_cost_s)
     return collect(stream)
 
 
