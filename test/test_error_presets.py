@@ -23,6 +23,7 @@ import numpy as np
 import pytest
 import yaml
 
+from repo_copy import clean_env, copy_repo
 from trajgen_ros.core.errors import PRESETS, parse_error_model, preset_info
 from trajgen_ros.core.errors.model import TERMS
 from trajgen_ros.core.errors.presets import load_presets, parse_presets, presets_file
@@ -295,18 +296,6 @@ def test_the_checkout_reads_its_own_file():
     assert Path(str(presets_file())) == YAML_PATH
 
 
-def _clean_env(**extra):
-    env = {k: v for k, v in os.environ.items()
-           if k not in ("PYTHONPATH", "AMENT_PREFIX_PATH", "COLCON_PREFIX_PATH")}
-    env.update({k: str(v) for k, v in extra.items()})
-    return env
-
-
-def _copy_repo(dest):
-    shutil.copytree(REPO, dest, ignore=shutil.ignore_patterns(
-        ".git", ".venv", "build", "install", "log", "__pycache__", "*.egg-info", ".pytest_cache",
-        ".hypothesis", "*.pyc"))
-    return dest
 
 
 def _pip(*args, cwd):
@@ -315,7 +304,7 @@ def _pip(*args, cwd):
     if args[0] == "install":
         args = (*args, "--ignore-installed")
     proc = subprocess.run([sys.executable, "-m", "pip", *args, "--no-deps",
-                           "--no-build-isolation", "--no-index", "--quiet"], env=_clean_env(),
+                           "--no-build-isolation", "--no-index", "--quiet"], env=clean_env(),
                           capture_output=True, text=True, timeout=300, cwd=str(cwd))
     assert proc.returncode == 0, proc.stdout + proc.stderr
 
@@ -328,7 +317,7 @@ def _show(site_dir, cwd):
     """
     code = (f"import site; site.addsitedir({str(site_dir)!r})\n"
             "for d in site.getsitepackages():\n    site.addsitedir(d)\n" + _SHOW)
-    proc = subprocess.run([sys.executable, "-S", "-c", code], env=_clean_env(),
+    proc = subprocess.run([sys.executable, "-S", "-c", code], env=clean_env(),
                           capture_output=True, text=True, timeout=60, cwd=str(cwd))
     assert proc.returncode == 0, proc.stderr
     pkg, yaml_file, presets = proc.stdout.strip().splitlines()[-3:]
@@ -336,7 +325,7 @@ def _show(site_dir, cwd):
 
 
 def test_wheel_ships_the_presets_file(tmp_path):
-    src = _copy_repo(tmp_path / "src")
+    src = copy_repo(tmp_path / "src")
     _pip("wheel", "-w", str(tmp_path / "dist"), "./src", cwd=tmp_path)
     (wheel,) = (tmp_path / "dist").glob("trajgen_ros-*.whl")
     with zipfile.ZipFile(wheel) as zf:
@@ -352,7 +341,7 @@ def test_wheel_ships_the_presets_file(tmp_path):
 
 
 def test_editable_install_reads_the_file_of_its_checkout(tmp_path):
-    src = _copy_repo(tmp_path / "src")
+    src = copy_repo(tmp_path / "src")
     prefix = tmp_path / "prefix"
     _pip("install", "--prefix", str(prefix), "-e", "./src", cwd=tmp_path)
     pkg, yaml_file, presets = _show(prefix / "lib" / PYVER / "site-packages", tmp_path)
@@ -363,14 +352,14 @@ def test_editable_install_reads_the_file_of_its_checkout(tmp_path):
 
 def test_colcon_install_ships_the_presets_file(tmp_path):
     """``colcon build`` (ament_python, not symlinked): the file is in the install space."""
-    _copy_repo(tmp_path / "src" / "trajgen_ros")
+    copy_repo(tmp_path / "src" / "trajgen_ros")
     exe = Path(sys.executable).with_name("colcon")
     cmd = [str(exe)] if exe.exists() else [sys.executable, "-m", "colcon"]
     proc = subprocess.run(cmd + ["--log-base", str(tmp_path / "log"), "build",
                                  "--base-paths", str(tmp_path / "src"),
                                  "--build-base", str(tmp_path / "build"),
                                  "--install-base", str(tmp_path / "install")],
-                          cwd=str(tmp_path), env=_clean_env(), capture_output=True, text=True,
+                          cwd=str(tmp_path), env=clean_env(), capture_output=True, text=True,
                           timeout=300)
     assert proc.returncode == 0, proc.stdout + proc.stderr
     shutil.rmtree(tmp_path / "src")

@@ -9,7 +9,6 @@ build, install and log folders in a temporary directory: the checkout is never w
 
 import os
 import re
-import shutil
 import subprocess
 import sys
 from pathlib import Path
@@ -17,6 +16,7 @@ from pathlib import Path
 import pytest
 
 import trajgen_ros
+from repo_copy import clean_env, copy_repo
 from trajgen_ros import config
 from trajgen_ros.core.validation import InputError
 
@@ -24,21 +24,8 @@ REPO = Path(__file__).resolve().parents[1]
 PACKAGE = "trajgen_ros"
 EXECUTABLES = ["trajgen", "generator", "ins", "recorder"]
 PYVER = f"python{sys.version_info.major}.{sys.version_info.minor}"
-_IGNORE = shutil.ignore_patterns(".git", "build", "install", "log", "__pycache__",
-                                 "*.egg-info", ".pytest_cache", ".hypothesis", "*.pyc")
 
 
-def _clean_env(**extra):
-    """The environment minus anything that would let a child import the checkout."""
-    env = {k: v for k, v in os.environ.items()
-           if k not in ("PYTHONPATH", "AMENT_PREFIX_PATH", "COLCON_PREFIX_PATH")}
-    env.update({k: str(v) for k, v in extra.items()})
-    return env
-
-
-def _copy_repo(dest):
-    shutil.copytree(REPO, dest, ignore=_IGNORE)
-    return dest
 
 
 def _shipped_scenarios():
@@ -94,7 +81,7 @@ def test_unknown_scenario_is_an_input_error_listing_the_shipped_ones(bad):
 
 
 def test_scenario_directory_is_not_a_scenario(tmp_path):
-    with pytest.raises(InputError, match="scenario: no such scenario file"):
+    with pytest.raises(InputError, match="scenario: must be a scenario file; it is a directory"):
         config.scenario_path(str(tmp_path))
 
 
@@ -109,11 +96,11 @@ def _colcon():
 def colcon_install(tmp_path_factory):
     """``colcon build`` of a copy of the checkout; returns the package's install prefix."""
     ws = tmp_path_factory.mktemp("colcon_ws")
-    _copy_repo(ws / "src" / PACKAGE)
+    copy_repo(ws / "src" / PACKAGE)
     cmd = _colcon() + ["--log-base", str(ws / "log"), "build",
                        "--base-paths", str(ws / "src"),
                        "--build-base", str(ws / "build"), "--install-base", str(ws / "install")]
-    proc = subprocess.run(cmd, cwd=str(ws), env=_clean_env(), capture_output=True, text=True,
+    proc = subprocess.run(cmd, cwd=str(ws), env=clean_env(), capture_output=True, text=True,
                           timeout=300)
     assert proc.returncode == 0, proc.stdout + proc.stderr
     return ws / "install" / PACKAGE
@@ -121,7 +108,7 @@ def colcon_install(tmp_path_factory):
 
 def _installed_env(prefix):
     """What ``source install/setup.bash`` sets for this package."""
-    return _clean_env(AMENT_PREFIX_PATH=prefix,
+    return clean_env(AMENT_PREFIX_PATH=prefix,
                       PYTHONPATH=prefix / "lib" / PYVER / "site-packages")
 
 
@@ -183,20 +170,20 @@ def test_config_dir_from_the_colcon_install(colcon_install, with_ament):
 
 def test_wheel_install_ships_scripts_and_config(tmp_path):
     """``pip install .`` (a wheel, non-editable): data files land under <prefix>/share."""
-    src = _copy_repo(tmp_path / "src")
+    src = copy_repo(tmp_path / "src")
     prefix = tmp_path / "prefix"
     # --ignore-installed: without it, `pip install --prefix` uninstalls the running
     # environment's own trajgen_ros (the editable install of the checkout) first
     proc = subprocess.run([sys.executable, "-m", "pip", "install", "--no-deps",
                            "--no-build-isolation", "--no-index", "--quiet", "--ignore-installed",
                            "--prefix", str(prefix), str(src)],
-                          env=_clean_env(), capture_output=True, text=True, timeout=300,
+                          env=clean_env(), capture_output=True, text=True, timeout=300,
                           cwd=str(tmp_path))
     assert proc.returncode == 0, proc.stdout + proc.stderr
     for exe in EXECUTABLES:
         assert (prefix / "bin" / exe).is_file()
     site = prefix / "lib" / PYVER / "site-packages"
-    proc = subprocess.run([sys.executable, "-c", _WHERE], env=_clean_env(PYTHONPATH=site),
+    proc = subprocess.run([sys.executable, "-c", _WHERE], env=clean_env(PYTHONPATH=site),
                           capture_output=True, text=True, timeout=60, cwd=str(tmp_path))
     assert proc.returncode == 0, proc.stderr
     pkg_file, cfg, _ = proc.stdout.strip().splitlines()[-3:]
@@ -212,12 +199,12 @@ def test_wheel_ships_the_package_and_no_benchmark_code(tmp_path):
     applications under ``trajgen_ros/apps``) and nothing of the ``benchmarks`` folder.
     """
     import zipfile
-    src = _copy_repo(tmp_path / "src")
+    src = copy_repo(tmp_path / "src")
     out = tmp_path / "wheel"
     proc = subprocess.run([sys.executable, "-m", "pip", "wheel", "--no-deps",
                            "--no-build-isolation", "--no-index", "--quiet", "-w", str(out),
                            str(src)],
-                          env=_clean_env(), capture_output=True, text=True, timeout=300,
+                          env=clean_env(), capture_output=True, text=True, timeout=300,
                           cwd=str(tmp_path))
     assert proc.returncode == 0, proc.stdout + proc.stderr
     wheels = list(out.glob(f"{PACKAGE}-*.whl"))
@@ -263,12 +250,12 @@ def test_editable_pip_install_puts_the_scripts_in_bin(tmp_path):
     root = tmp_path / "venv"
     venv.EnvBuilder(with_pip=True).create(root)
     work = tmp_path / "src"
-    _copy_repo(work)
-    pre = subprocess.run([str(root / "bin" / "pip"), "install", "-q", "wheel"], env=_clean_env(),
+    copy_repo(work)
+    pre = subprocess.run([str(root / "bin" / "pip"), "install", "-q", "wheel"], env=clean_env(),
                          capture_output=True, text=True, timeout=300)
     assert pre.returncode == 0, pre.stdout + pre.stderr
     proc = subprocess.run([str(root / "bin" / "pip"), "install", "-q", "--no-deps", "-e", str(work)],
-                          env=_clean_env(), capture_output=True, text=True, timeout=300)
+                          env=clean_env(), capture_output=True, text=True, timeout=300)
     assert proc.returncode == 0, proc.stdout + proc.stderr
     for exe in EXECUTABLES:
         assert (root / "bin" / exe).is_file(), f"{exe} not in bin/"
