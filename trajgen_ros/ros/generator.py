@@ -4,16 +4,19 @@ accelerated time.
 
 ``ros2 run trajgen_ros generator --ros-args -p scenario:=paper_table1 -p time_scale:=20.0``
 
-At start-up the node calls :func:`trajgen_ros.core.generate.generate` once and serializes
-every message with :mod:`trajgen_ros.io.messages` -- the very functions ``trajgen generate``
-writes its bag with -- and then publishes those CDR bytes (``Publisher.publish(bytes)``), so
-a bag recorded live holds the bytes of the offline bag.  Nothing is computed while playing.
+The node is "a scenario as a source" of the playback engine (:mod:`trajgen_ros.ros.playback`):
+a producer thread pulls the run window by window from ``core.generate.open_stream`` and
+serializes each window with :mod:`trajgen_ros.io.messages` -- the very functions ``trajgen
+generate`` writes its bag with -- into a bounded queue ahead of playback, and the node
+publishes those CDR bytes (``Publisher.publish(bytes)``), so a bag recorded live holds the
+bytes of the offline bag.  The first message leaves once the first window is encoded, at any
+duration, and memory does not grow with it.
 
 Time
 ----
 Simulation time runs ``time_scale`` times as fast as the steady wall clock from the moment
-playback starts; every timer callback publishes every message whose stamp simulation time
-has reached (timers undershoot above ~200 Hz, so a callback may carry several samples).
+playback starts; each message leaves when simulation time reaches its stamp, spread evenly
+within each 5 ms timer tick (messages of equal stamps leave together).
 ``time_scale: 0`` plays as fast as the subscribers keep up without loss: the publishers keep
 all their messages, and a reliable keep-all publisher blocks in ``publish`` while its
 reliable subscribers have not acknowledged (the recorder and the ins node subscribe reliable
@@ -54,28 +57,25 @@ the five data topics) have matched -- the ``trajgen demo`` knows its count.  Eit
 after ``wait_timeout_s`` with a warning naming what did not match.
 """
 
+
 import math
-import time
+from dataclasses import replace
+from types import SimpleNamespace
 
 import numpy as np
 
-from trajgen_ros.ros.common import (BackPressure, Param, TrajgenNode, latched_qos,
-                                    message_class, ros_name, run_node, stream_qos)
+from trajgen_ros.io import messages as m
+from trajgen_ros.io.cdr import Layout, to_bytes_list
+from trajgen_ros.ros.common import (Param, TrajgenNode, latched_qos, ros_name, run_node,
+                                    stream_qos)
+from trajgen_ros.ros.playback import Chunk, Playback, Topic
 
-#: With ``time_scale: 0``, messages published per timer callback (the publishers keep all
-#: and block while the reliable subscribers have not acknowledged: back-pressure, no loss).
-BATCH_MESSAGES = 2000
-#: Bound of the final wait for acknowledgements [s].
-ACK_TIMEOUT_S = 10.0
-#: Timer period while playing at a time scale > 0 [s] (wall).
-TICK_S = 0.005
-#: Wall time the graph must stay unchanged -- every subscription it shows on the data topics
-#: matched -- before the first message [s]: the subscribers' side of a match completes a
-#: moment after the publishers' (a message sent before it arrives only with the next
-#: reliable repair, or never for a best-effort reader).
-SETTLE_S = 0.3
 #: Largest step of ``/clock`` [s of simulation time], unless one IMU period is longer.
 CLOCK_STEP_S = 0.01
+#: Simulation time encoded per window [s] (the producer thread keeps a few windows ahead).
+WINDOW_S = 10.0
+#: tf2_msgs/TFMessage's type name.
+TF_MESSAGE = "tf2_msgs/msg/TFMessage"
 
 
 def _inversions():
@@ -130,41 +130,50 @@ PARAMS = (
           "wait forever", unit="s", lo=0.0, hi=1e6),
 )
 
-
-def _with_presets(params):
-    out = []
-    for p in params:
-        if p.name == "imu_errors":
-            from dataclasses import replace
-            p = replace(p, choices=_presets())
-        out.append(p)
-    return tuple(out)
+PARAMS = tuple(replace(p, choices=_presets()) if p.name == "imu_errors" else p for p in PARAMS)
 
 
-PARAMS = _with_presets(PARAMS)
+def open_stream(scenario, **kw):
+    """``core.generate.open_stream`` (the run window by window)."""
+    from trajgen_ros.core import generate as g
+    if hasattr(g, "open_stream"):
+        return g.open_stream(scenario, **kw)
+    return _SlicedStream(g.generate(scenario, **kw))
 
 
-class Timeline:
-    """
-    The messages of one pass merged in publishing order: by stamp, then in the order of the
-    topics given (the order ``io.bag.write_bag`` writes them).
+class _SlicedStream:
+    """Stand-in for ``core.generate.GenerationStream``: a generated run cut into windows."""
 
-    Parameters
-    ----------
-    topics : list of EncodedTopic
-    """
+    def __init__(self, gen):
+        self.gen = gen
+        for name in ("scenario", "trajectory", "origin", "inversion", "seed", "error_model"):
+            setattr(self, name, getattr(gen, name))
+        self.dt = gen.imu.dt
+        self.n_imu, self.n_truth = len(gen.imu), len(gen.truth)
+        self.duration = float(gen.trajectory.duration)
+        self.gyro_var, self.accel_var = gen.imu.gyro_var, gen.imu.accel_var
 
-    def __init__(self, topics):
-        from trajgen_ros.io.messages import time_order
-        self.topics = list(topics)
-        self.stamps, self.which, self.index = time_order(self.topics)
-
-    def __len__(self):
-        return len(self.stamps)
-
-    def due(self, now_ns):
-        """Number of messages with stamp <= ``now_ns``."""
-        return int(np.searchsorted(self.stamps, now_ns, side="right"))
+    def windows(self, window_s=None, *, start_index=0):
+        from trajgen_ros.core.samples import ImuSamples, NavStates
+        gen = self.gen
+        r = round(gen.scenario.imu_rate_hz / gen.scenario.truth_rate_hz)
+        step = self.n_imu if window_s is None else max(1, int(round(window_s / self.dt)))
+        ka, index = 0, 0
+        while ka < self.n_imu:
+            kb = min(self.n_imu, ka + step)
+            ja = 0 if ka == 0 else ka // r + 1
+            jb = kb // r + 1
+            if index >= start_index:
+                def imu(s):
+                    return ImuSamples(t=s.t[ka:kb], dt=s.dt, dtheta=s.dtheta[ka:kb],
+                                      dv=s.dv[ka:kb], gyro_var=s.gyro_var, accel_var=s.accel_var)
+                tr = gen.truth
+                truth = NavStates(t=tr.t[ja:jb], q_nb=tr.q_nb[ja:jb], v_n=tr.v_n[ja:jb],
+                                  lat=tr.lat[ja:jb], lon=tr.lon[ja:jb], h=tr.h[ja:jb],
+                                  omega_nb_b=tr.omega_nb_b[ja:jb], a_n=tr.a_n[ja:jb])
+                yield SimpleNamespace(index=index, imu=imu(gen.imu), ideal_imu=imu(gen.ideal_imu),
+                                      truth=truth, t_end=kb * self.dt)
+            ka, index = kb, index + 1
 
 
 def encode_run(gen, *, start_time, frames, metadata=True):
@@ -178,11 +187,89 @@ def encode_run(gen, *, start_time, frames, metadata=True):
         ``[/trajgen/metadata,] /ground_truth/odom, /ground_truth/fix, /imu/data_raw,
         /imu/delta_theta, /imu/delta_velocity`` (the metadata only with ``metadata``).
     """
-    from trajgen_ros.io import messages as m
     topics = list(m.encode_generated(gen, start_time=start_time, frames=frames))
     if not metadata:
         topics = [e for e in topics if e.topic != m.TOPIC_METADATA]
     return topics
+
+
+def encode_window(stream, window, *, start_time, frames, metadata):
+    """
+    The messages of one stream window as ``io.messages.encode_generated`` encodes a run
+    (same bytes: every message is encoded on its own), the metadata only with ``metadata``.
+    """
+    part = SimpleNamespace(scenario=stream.scenario, origin=stream.origin, imu=window.imu,
+                           truth=window.truth, seed=stream.seed, inversion=stream.inversion,
+                           error_model=stream.error_model)
+    return encode_run(part, start_time=start_time, frames=frames, metadata=metadata)
+
+
+def tf_layout(frames):
+    """CDR layout of a tf2_msgs/TFMessage holding one TransformStamped map -> base."""
+    lay = Layout()
+    lay.field("count", "u4")                 # sequence<TransformStamped> length
+    lay.header(frames.map)
+    lay.string(frames.base)                  # child_frame_id
+    lay.field("translation", "f8", 3)
+    lay.field("rotation", "f8", 4)           # (x, y, z, w)
+    return lay
+
+
+def encode_tf(odom, frames):
+    """
+    ``/tf`` (tf2_msgs/TFMessage, map -> base_link) of encoded truth odometry: the pose of
+    each odometry message, same stamp.
+
+    Returns
+    -------
+    EncodedTopic
+    """
+    rows = m.decode_odometry(odom.data) if len(odom) else None
+    rec = tf_layout(frames).empty(len(odom))
+    if len(odom):
+        rec["count"] = 1
+        rec["sec"] = rows["stamp"] // 1_000_000_000
+        rec["nanosec"] = rows["stamp"] % 1_000_000_000
+        rec["translation"] = rows["position"]
+        rec["rotation"] = rows["orientation"]
+    return m.EncodedTopic("/tf", TF_MESSAGE, odom.timestamps, to_bytes_list(rec))
+
+
+class ScenarioSource:
+    """
+    A scenario as a playback source: pass ``k`` is the run stamped from ``start_time + k *
+    pass_period_s``, window by window; topics ``/trajgen/metadata`` (latched, first pass
+    only), the five data topics and, with ``tf``, ``/tf``.
+    """
+
+    def __init__(self, stream, *, start_time, frames, data_qos, tf):
+        self.stream = stream
+        self.start_time = start_time
+        self.frames = frames
+        self.tf = tf
+        self.pass_period_s = math.ceil(stream.duration + stream.dt)
+        names = [m.TOPIC_METADATA, m.TOPIC_TRUTH_ODOM, m.TOPIC_TRUTH_FIX, m.TOPIC_IMU,
+                 m.TOPIC_DTHETA, m.TOPIC_DV]
+        self.topics = [Topic(ros_name(t), m.MSGTYPES[t],
+                             latched_qos() if t == m.TOPIC_METADATA else data_qos,
+                             data=t != m.TOPIC_METADATA) for t in names]
+        self.index = {t: i for i, t in enumerate(names)}
+        if tf:
+            self.index["/tf"] = len(self.topics)
+            self.topics.append(Topic("/tf", TF_MESSAGE, data_qos, data=False))
+
+    def windows(self, k):
+        start = self.start_time + k * self.pass_period_s
+        for w in self.stream.windows(WINDOW_S):
+            enc = encode_window(self.stream, w, start_time=start, frames=self.frames,
+                                metadata=(k == 0 and w.index == 0))
+            if self.tf:     # each transform right after its odometry message
+                at = next(i for i, e in enumerate(enc) if e.topic == m.TOPIC_TRUTH_ODOM)
+                enc.insert(at + 1, encode_tf(enc[at], self.frames))
+            stamps, which, index = m.time_order(enc)
+            ids = np.array([self.index[e.topic] for e in enc], dtype=np.int64)
+            data = [enc[i].data[j] for i, j in zip(which.tolist(), index.tolist())]
+            yield Chunk(stamps, ids[which], data)
 
 
 class GeneratorNode(TrajgenNode):
@@ -191,19 +278,16 @@ class GeneratorNode(TrajgenNode):
     PARAMS = PARAMS
 
     def __init__(self, *, context=None, parameter_overrides=None, namespace=None):
-        self.timeline = None
+        self.engine = None
         super().__init__("generator", context=context, parameter_overrides=parameter_overrides,
                          namespace=namespace)
 
     # ----------------------------------------------------------------- set-up
 
     def setup(self):
-        from rclpy.clock import Clock, ClockType
+        import time
         self.created = time.monotonic()             # discovery runs from here, in DDS threads
-
-        from trajgen_ros.core.generate import generate
         from trajgen_ros.config import load_scenario
-        from trajgen_ros.io import messages as m
         p = self.p
         self.frames = m.Frames(map=p["map_frame"], base=p["base_frame"], imu=p["imu_frame"])
         scenario = load_scenario(p["scenario"])
@@ -211,230 +295,87 @@ class GeneratorNode(TrajgenNode):
         if p["imu_errors"] and not p["ideal"]:
             from trajgen_ros.core.errors import parse_error_model
             error_model = parse_error_model(p["imu_errors"], field="imu_errors")
-        self.gen = generate(scenario, inversion=p["inversion"], ideal=p["ideal"], seed=p["seed"],
-                            imu_rate_hz=p["imu_rate_hz"] or None,
-                            truth_rate_hz=p["truth_rate_hz"] or None, error_model=error_model)
-        self.duration_s = float(self.gen.trajectory.duration)
-        self.pass_period_s = math.ceil(self.duration_s + self.gen.imu.dt)
-        self.pass_index = 0
-        self._load_pass(0)
-
+        self.stream = open_stream(scenario, inversion=p["inversion"], ideal=p["ideal"],
+                                  seed=p["seed"], imu_rate_hz=p["imu_rate_hz"] or None,
+                                  truth_rate_hz=p["truth_rate_hz"] or None,
+                                  error_model=error_model)
+        self.duration_s = float(self.stream.duration)
         # keep-all publishers (the default, and always at time_scale 0): publish blocks until
         # the reliable subscribers acknowledge -- back-pressure, no loss; or keep-last N
         self.stream_qos = stream_qos(0 if p["time_scale"] == 0.0 else p["qos_depth"])
-        self.sender = BackPressure(self.get_logger())
-        self.pubs = {}
-        for enc in self.timeline.topics:
-            name = ros_name(enc.topic)
-            qos = latched_qos() if enc.topic == m.TOPIC_METADATA else self.stream_qos
-            self.pubs[enc.topic] = self.create_publisher(message_class(enc.msgtype), name, qos)
-        self.data_pubs = {t: pub for t, pub in self.pubs.items() if t != m.TOPIC_METADATA}
-        self.pub_list = [self.pubs[e.topic] for e in self.timeline.topics]
-        self.clock_pub = None
-        if p["publish_clock"]:
-            from rosgraph_msgs.msg import Clock as ClockMsg
-            self.clock_pub = self.create_publisher(ClockMsg, "/clock", self.stream_qos)
-        # /clock on a grid from start_time: published before the data it covers
-        self.clock_step_ns = max(round(self.gen.imu.dt * 1e9), round(CLOCK_STEP_S * 1e9))
-        self.clock_index = -1       # last grid point published
-        self._setup_tf()
-
-        self.k = 0                  # next message of the current pass
-        self.sent = 0
-        self.wall0 = None
-        self._graph = None          # (signature, wall time it last changed)
-        steady = Clock(clock_type=ClockType.STEADY_TIME)
-        period = 0.0 if p["time_scale"] == 0.0 else TICK_S
-        self.timer = self.create_timer(period, self._tick, clock=steady)
-        sc = self.gen.scenario
+        tf = self._tf_available()
+        self.source = ScenarioSource(self.stream, start_time=p["start_time"], frames=self.frames,
+                                     data_qos=self.stream_qos, tf=tf)
+        self.start_ns = m.start_time_ns(p["start_time"])
+        self.engine = Playback(
+            self, self.source, start_ns=self.start_ns, time_scale=p["time_scale"],
+            clock_qos=self.stream_qos if p["publish_clock"] else None,
+            clock_step_ns=max(round(self.stream.dt * 1e9), round(CLOCK_STEP_S * 1e9)),
+            loop=p["loop"], discovery_s=p["discovery_s"],
+            wait_for_subscriptions=p["wait_for_subscriptions"],
+            wait_timeout_s=p["wait_timeout_s"], on_done=self._done)
+        self.engine.created = self.created
+        pubs = self.engine.pubs
+        self.pubs = {t: pubs[i] for t, i in self.source.index.items() if t != "/tf"}
+        self.tf_pub = pubs[self.source.index["/tf"]] if tf else None
+        self.clock_pub = self.engine.clock_pub
+        if tf:
+            self._publish_tf_static()
+        sc = self.stream.scenario
+        n = 1 + 2 * self.stream.n_truth + 3 * self.stream.n_imu
         self.get_logger().info(
-            f"scenario {sc.name}: {self.duration_s:g} s, {len(self.gen.imu)} IMU samples at "
+            f"scenario {sc.name}: {self.duration_s:g} s, {self.stream.n_imu} IMU samples at "
             f"{sc.imu_rate_hz:g} Hz, truth at {sc.truth_rate_hz:g} Hz, "
-            f"{len(self.timeline)} messages; time_scale {p['time_scale']:g}")
+            f"{n} messages; time_scale {p['time_scale']:g}")
 
-    def _load_pass(self, k):
-        """Encode pass ``k`` (the metadata only in the first)."""
-        from trajgen_ros.io.messages import start_time_ns
-        start = self.p["start_time"] + k * self.pass_period_s
-        self.timeline = Timeline(encode_run(self.gen, start_time=start, frames=self.frames,
-                                            metadata=(k == 0)))
-        if k:
-            self.pub_list = [self.pubs[e.topic] for e in self.timeline.topics]
-        self._tf_rows = None
-        self.start_ns = start_time_ns(self.p["start_time"])
+    @property
+    def sent(self):
+        """Messages of the scenario published so far (TF included)."""
+        return self.engine.sent if self.engine is not None else 0
 
-    def _setup_tf(self):
-        """TF publishers if tf2_msgs is installed (``/tf`` from the truth odometry poses)."""
-        self.tf_pub = None
+    def _tf_available(self):
+        """True if TF is wanted and tf2_msgs is installed (else says so once)."""
         if not self.p["publish_tf"]:
-            return
+            return False
         try:
-            from geometry_msgs.msg import TransformStamped
-            from tf2_msgs.msg import TFMessage
+            import tf2_msgs.msg  # noqa: F401
         except ImportError:
             self.get_logger().warning("publish_tf: the tf2_msgs Python package is not "
                                       "installed; /tf and /tf_static are not published")
-            return
-        self._tf_types = (TFMessage, TransformStamped)
-        self.tf_pub = self.create_publisher(TFMessage, "/tf", self.stream_qos)
+            return False
+        return True
+
+    def _publish_tf_static(self):
+        """The latched ``/tf_static`` base_link -> imu_link (identity)."""
+        from builtin_interfaces.msg import Time
+        from geometry_msgs.msg import TransformStamped
+        from tf2_msgs.msg import TFMessage
         self.tf_static_pub = self.create_publisher(TFMessage, "/tf_static", latched_qos())
         st = TransformStamped()
-        st.header.stamp = self._time_msg(self.start_ns)
+        st.header.stamp = Time(sec=self.start_ns // 1_000_000_000,
+                               nanosec=self.start_ns % 1_000_000_000)
         st.header.frame_id = self.frames.base
         st.child_frame_id = self.frames.imu
         st.transform.rotation.w = 1.0
         self.tf_static_pub.publish(TFMessage(transforms=[st]))
 
-    def _time_msg(self, ns):
-        from builtin_interfaces.msg import Time
-        return Time(sec=int(ns // 1_000_000_000), nanosec=int(ns % 1_000_000_000))
+    # ----------------------------------------------------------------- the end
 
-    # ----------------------------------------------------------------- playing
-
-    def _matched(self):
-        return sum(pub.get_subscription_count() for pub in self.data_pubs.values())
-
-    def _ready_to_play(self, now):
-        """True once the subscriptions playback waits for have matched (or the wait timed out)."""
-        p = self.p
-        timed_out = p["wait_timeout_s"] > 0.0 and now - self.created >= p["wait_timeout_s"]
-        want = p["wait_for_subscriptions"]
-        # per data topic: (subscriptions the graph shows, subscriptions matched)
-        sig = tuple((self.count_subscribers(pub.topic_name), pub.get_subscription_count())
-                    for pub in self.data_pubs.values())
-        if self._graph is None or sig != self._graph[0]:
-            self._graph = (sig, now)
-        settled = now - self._graph[1] >= SETTLE_S
-        if want:
-            if self._matched() >= want:
-                return settled
-        elif now - self.created >= p["discovery_s"] and all(m >= g for g, m in sig):
-            if settled:
-                self.get_logger().info(
-                    f"discovery settled after {now - self.created:.1f} s: "
-                    f"{sum(m for _, m in sig)} subscription(s) on the data topics matched; "
-                    "playing")
-            return settled
-        if not timed_out:
-            return False
-        missing = [f"{pub.topic_name} {m} of {g}" for pub, (g, m)
-                   in zip(self.data_pubs.values(), sig) if m < g]
-        what = (f"only {self._matched()} of {want} subscriptions matched" if want else
-                "subscriptions shown by the graph but not matched: " + ", ".join(missing))
-        self.get_logger().warning(f"wait_timeout_s: {what} after {now - self.created:.1f} s; "
-                                  "playing anyway")
-        return True
-
-    def _tick(self):
-        if self.done:
-            return
-        p = self.p
-        if self.wall0 is None:
-            now = time.monotonic()
-            if not self._ready_to_play(now):
-                return
-            self.wall0 = now
-        tl = self.timeline
-        if p["time_scale"] == 0.0:
-            end = min(self.k + BATCH_MESSAGES, len(tl))
-            target = int(tl.stamps[end - 1]) if end else self.start_ns
-            if self.clock_pub is not None:      # up to the grid point that covers the batch
-                target = self.start_ns + -(-(target - self.start_ns) // self.clock_step_ns) \
-                    * self.clock_step_ns
-        else:
-            target = self.start_ns + int((time.monotonic() - self.wall0) * p["time_scale"] * 1e9)
-        self._advance(target)
-        if self.k >= len(tl):
-            self._pass_done()
-
-    def _advance(self, target_ns):
-        """
-        Publish up to simulation time ``target_ns``: with ``/clock``, each grid point
-        ``start + j * clock_step`` <= target in turn, then the data it covers (stamp <= that
-        point), so no message is ever ahead of the clock; else every message due.
-        """
-        tl = self.timeline
-        if self.clock_pub is None:
-            end = tl.due(target_ns)
-            if end > self.k:
-                self._publish(self.k, end)
-                self.k = end
-            return
-        last = (target_ns - self.start_ns) // self.clock_step_ns
-        if len(tl):         # not past the grid point that covers this pass's last message
-            last = min(last, -(-(int(tl.stamps[-1]) - self.start_ns) // self.clock_step_ns))
-        for j in range(self.clock_index + 1, last + 1):
-            point = self.start_ns + j * self.clock_step_ns
-            self._publish_clock(point)
-            end = tl.due(point)
-            if end > self.k:
-                self._publish(self.k, end)
-                self.k = end
-        self.clock_index = max(self.clock_index, last)
-
-    def _publish(self, k0, k1):
-        tl = self.timeline
-        topics = tl.topics
-        pubs = self.pub_list
-        for i, j in zip(tl.which[k0:k1].tolist(), tl.index[k0:k1].tolist()):
-            self._send(pubs[i], topics[i].data[j])
-            if self.tf_pub is not None and topics[i].topic == "/ground_truth/odom":
-                self._publish_tf(i, j)
-        self.sent += k1 - k0
-
-    def _send(self, pub, msg):
-        self.sender.send(pub, msg)
-
-    def _publish_tf(self, i, j):
-        from trajgen_ros.io.messages import decode_odometry
-        if self._tf_rows is None:
-            self._tf_rows = decode_odometry(self.timeline.topics[i].data)
-        rows = self._tf_rows
-        tf_msg, ts_type = self._tf_types
-        ts = ts_type()
-        ts.header.stamp = self._time_msg(int(rows["stamp"][j]))
-        ts.header.frame_id = self.frames.map
-        ts.child_frame_id = self.frames.base
-        p, r = ts.transform.translation, ts.transform.rotation
-        p.x, p.y, p.z = (float(v) for v in rows["position"][j])
-        r.x, r.y, r.z, r.w = (float(v) for v in rows["orientation"][j])   # (x, y, z, w)
-        self._send(self.tf_pub, tf_msg(transforms=[ts]))
-
-    def _publish_clock(self, ns):
-        if self.clock_pub is not None:
-            from rosgraph_msgs.msg import Clock as ClockMsg
-            self._send(self.clock_pub, ClockMsg(clock=self._time_msg(ns)))
-
-    def _wait_acked(self):
-        """Wait (bounded) until the reliable subscribers acknowledged everything sent."""
-        from rclpy.duration import Duration
-        pubs = list(self.pubs.values()) + [q for q in (self.clock_pub, self.tf_pub) if q]
-        for pub in pubs:
-            if not pub.wait_for_all_acked(Duration(seconds=ACK_TIMEOUT_S)):
-                self.get_logger().warning(f"{pub.topic_name}: a reliable subscriber did not "
-                                          f"acknowledge within {ACK_TIMEOUT_S:g} s; going on")
-                return
-
-    def _pass_done(self):
-        p = self.p
-        wall = time.monotonic() - self.wall0
-        if p["loop"]:
-            # Simulation time keeps running from wall0: pass k's stamps start k periods later.
-            self.get_logger().info(f"pass {self.pass_index} done ({self.sent} messages so far); "
-                                   "playing the scenario again")
-            self.pass_index += 1
-            self._load_pass(self.pass_index)
-            self.k = 0
-            return
-        pressure = self.sender.summary()
+    def _done(self, wall):
+        pressure = self.engine.sender.summary()
         self.get_logger().info(
-            f"scenario {self.gen.scenario.name} done: {self.sent} messages, "
+            f"scenario {self.stream.scenario.name} done: {self.sent} messages, "
             f"{self.duration_s:g} s of simulation in {wall:.2f} s wall"
             + (f"; {pressure}" if pressure else ""))
-        self.timer.cancel()
-        if p["exit_when_done"]:
-            self._wait_acked()
+        if self.p["exit_when_done"]:
+            self.engine.wait_acked()
             self.done = True
+
+    def finish(self):
+        """Stop the producer thread."""
+        if self.engine is not None:
+            self.engine.close()
+        super().finish()
 
 
 #: The node class (``main`` runs it).
