@@ -86,6 +86,7 @@ setup(
             "generator = trajgen_ros.ros.generator:main",
             "ins = trajgen_ros.ros.ins:main",
             "recorder = trajgen_ros.ros.recorder:main",
+            "player = trajgen_ros.ros.player:main",
         ],
     },
 )

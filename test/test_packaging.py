@@ -22,7 +22,7 @@ from trajgen_ros.core.validation import InputError
 
 REPO = Path(__file__).resolve().parents[1]
 PACKAGE = "trajgen_ros"
-EXECUTABLES = ["trajgen", "generator", "ins", "recorder"]
+EXECUTABLES = ["trajgen", "generator", "ins", "recorder", "player"]
 PYVER = f"python{sys.version_info.major}.{sys.version_info.minor}"
 _IGNORE = shutil.ignore_patterns(".git", "build", "install", "log", "__pycache__",
                                  "*.egg-info", ".pytest_cache", ".hypothesis", "*.pyc")

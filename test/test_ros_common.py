@@ -133,7 +133,7 @@ def _config_lines(name):
     return (REPO / "config" / f"{name}.yaml").read_text(encoding="utf-8").splitlines()
 
 
-@pytest.mark.parametrize("name", ["generator", "recorder", "ins"])
+@pytest.mark.parametrize("name", ["generator", "recorder", "ins", "player"])
 def test_config_file_documents_every_parameter(name, tmp_path):
     import importlib
 
@@ -153,14 +153,19 @@ def test_config_file_documents_every_parameter(name, tmp_path):
     # and ROS reads the file: the node declares exactly these values from --params-file
     ctx = rclpy.Context()
     scenario = write_scenario(tmp_path / "tiny.yaml", duration_s=1.0)
+    played = tmp_path / "played"
+    if name == "player":        # the one parameter without a usable default: a bag to play
+        from trajgen_ros.apps import cli
+        assert cli.main(["generate", str(scenario), "-o", str(played)]) == 0
     rclpy.init(context=ctx, domain_id=new_domain_id(), args=[
         "--ros-args", "--params-file", str(REPO / "config" / f"{name}.yaml"),
-        "-p", f"scenario:={scenario}", "-p", f"output:={tmp_path / 'bag'}"])
+        "-p", f"scenario:={scenario}", "-p", f"output:={tmp_path / 'bag'}",
+        "-p", f"bag:={played}"])
     try:
         node = module.NODE_CLASS(context=ctx)
         try:
             for p in module.PARAMS:
-                if p.name not in ("scenario", "output"):
+                if p.name not in ("scenario", "output", "bag"):
                     assert node.p[p.name] == p.default, p.name
         finally:
             node.finish()
@@ -169,7 +174,7 @@ def test_config_file_documents_every_parameter(name, tmp_path):
         rclpy.try_shutdown(context=ctx)
 
 
-@pytest.mark.parametrize("name", ["generator", "recorder", "ins"])
+@pytest.mark.parametrize("name", ["generator", "recorder", "ins", "player"])
 def test_help_names_only_what_a_user_has(name, capsys):
     """--help is for a user of the installed package: no pointer to the repository's design
     notes or to Python names; every parameter, the fact that all are read-only, and (the

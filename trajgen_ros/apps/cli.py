@@ -1,8 +1,10 @@
 """
-``trajgen``: the offline commands (generate, ins, compare, reindex, paper, proof, demo).
+``trajgen``: the offline commands (generate, ins, compare, reindex, paper, proof, demo), and
+``play``, which plays a bag as live topics.
 
 The applications layer: calls core and io (and ``apps.compare``, ``apps.paper``, ``apps.proof``, ``apps.demo``),
-never rclpy (``demo`` starts the ROS nodes as processes).
+never rclpy itself (``demo`` starts the ROS nodes as processes; ``play`` runs the ``player``
+node, imported only then).
 Every bad input ends with one line ``trajgen: error: <field>: <message>, got <value>``
 on stderr and exit status 2, never a traceback.
 """
@@ -140,6 +142,32 @@ def build_parser():
     pr.add_argument("--quick", action="store_true",
                     help="shorter runs and 6 rates (the test suite's setting)")
 
+    pl = sub.add_parser("play", help="play a rosbag2 bag as live topics (the player node)")
+    pl.add_argument("bag", metavar="BAG", help="bag folder (or one .mcap / .db3 file)")
+    pl.add_argument("--rate", type=_float("--rate"), default=1.0,
+                    help="bag seconds per wall second; 0: as fast as reliable subscribers "
+                         "acknowledge (default 1)")
+    pl.add_argument("--clock", action="store_true", help="publish /clock")
+    pl.add_argument("--loop", action="store_true", help="play again and again")
+    pl.add_argument("--start-offset", type=_float("--start-offset"), default=0.0,
+                    help="start this many seconds into the bag (default 0)")
+    pl.add_argument("--duration", type=_float("--duration"), default=0.0,
+                    help="play this many seconds; 0: to the end (default)")
+    pl.add_argument("--topics", nargs="+", default=[], metavar="TOPIC",
+                    help="topics to play (default: every topic)")
+    pl.add_argument("--remap", action="append", default=[], metavar="FROM:=TO",
+                    help="publish topic FROM as TO (repeatable)")
+    pl.add_argument("--rebase", action="store_true",
+                    help="move every stamp so that the first message is at --start-time")
+    pl.add_argument("--start-time", type=_float("--start-time"), default=0.0,
+                    help="with --rebase: ROS time [s] of the first message (default 0)")
+    pl.add_argument("--qos-depth", type=int, default=0,
+                    help="history of the reliable publishers; 0 keeps all (default)")
+    pl.add_argument("--wait-for-subscriptions", type=int, default=0, metavar="N",
+                    help="start once N subscriptions matched (default: the discovery window)")
+    pl.add_argument("--discovery", type=_float("--discovery"), default=3.0,
+                    help="discovery window [s] before playing (default 3)")
+
     d = sub.add_parser("demo", help="the live pipeline end to end on the default scenario")
     d.add_argument("--scenario", default="default")
     d.add_argument("--time-scale", type=_float("--time-scale"), default=20.0)
@@ -273,7 +301,40 @@ def cmd_demo(args):
     return demo.run_demo(scenario=args.scenario, time_scale=args.time_scale, output=args.output)
 
 
-COMMANDS = {"generate": cmd_generate, "ins": cmd_ins, "compare": cmd_compare,
+# ----------------------------------------------------------------------------- play
+
+def play_arguments(args):
+    """The ``player`` node's command line for ``trajgen play`` options."""
+    params = {"bag": str(args.bag), "rate": float(args.rate), "publish_clock": args.clock,
+              "loop": args.loop, "start_offset_s": float(args.start_offset),
+              "duration_s": float(args.duration), "rebase_stamps": args.rebase,
+              "start_time": float(args.start_time), "qos_depth": args.qos_depth,
+              "wait_for_subscriptions": args.wait_for_subscriptions,
+              "discovery_s": float(args.discovery)}
+    argv = ["trajgen play", "--ros-args"]
+    for key, value in params.items():
+        text = ("true" if value else "false") if isinstance(value, bool) else value
+        argv += ["-p", f"{key}:={text}"]
+    if args.topics:
+        argv += ["-p", "topics:=[" + ",".join(f"'{t}'" for t in args.topics) + "]"]
+    for rule in args.remap:
+        if ":=" not in rule or not all(rule.split(":=", 1)):
+            raise InputError("--remap", "must be FROM:=TO", rule)
+        argv += ["-r", rule]
+    return argv
+
+
+def cmd_play(args):
+    from trajgen_ros.ros import player
+    for name, value in (("--qos-depth", args.qos_depth),
+                        ("--wait-for-subscriptions", args.wait_for_subscriptions)):
+        if value < 0:
+            raise InputError(name, "must be an integer >= 0", value)
+    player.open_bag(args.bag, field="BAG").close()     # a bad bag: one line, before ROS starts
+    return player.main(play_arguments(args))
+
+
+COMMANDS = {"play": cmd_play, "generate": cmd_generate, "ins": cmd_ins, "compare": cmd_compare,
             "reindex": cmd_reindex, "paper": cmd_paper, "proof": cmd_proof, "demo": cmd_demo}
 
 

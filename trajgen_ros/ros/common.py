@@ -1,6 +1,6 @@
 """
-What the three nodes share: QoS profiles, message classes, the subscription that drains
-its backlog, the graph watch that notices the end of a stream, and the Jazzy lifecycle
+What the nodes share: QoS profiles, message classes, the raw subscription, the graph
+watch that notices the end of a stream, and the Jazzy lifecycle
 ``main``.  Parameters (declared, validated, ``--help``) are :mod:`trajgen_ros.ros.params`,
 re-exported here.
 
@@ -30,10 +30,11 @@ from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.signals import SignalHandlerOptions
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.utilities import remove_ros_args
 
 from trajgen_ros.core.validation import InputError
-from trajgen_ros.ros.params import (Param, declare_parameters, help_text,  # noqa: F401
-                                    warn_unknown_overrides)
+from trajgen_ros.ros.params import (Param, command_line_overrides,  # noqa: F401
+                                    declare_parameters, help_text, warn_unknown_overrides)
 
 #: Exit status of a node stopped by bad parameters (the CLI's status for bad input).
 EXIT_BAD_INPUT = 2
@@ -199,37 +200,18 @@ DRAIN_LIMIT = 5000
 
 def drain_subscription(node, msg_type, topic, handle, qos, *, raw=True, limit=DRAIN_LIMIT):
     """
-    A subscription whose callback, after the message the executor took, takes every other
-    message already waiting (up to ``limit``) and hands each to ``handle`` in order.
+    A subscription handing each message to ``handle`` in order (``raw``: the CDR bytes).
 
-    The executor's per-message cost (a wait set per callback) would cap the message rate of a
-    Python node; taking the waiting messages in one go pays it once per batch, so the
-    recorder and the ins node keep up with accelerated playback.  Uses ``Subscription.handle.take_message``, the call the rclpy executor
-    itself makes.
+    The executor takes one message per ready subscription per wait; rclpy offers no public
+    call that takes the waiting backlog in one go, so none is used (a reliable keep-all
+    publisher waits for this subscriber instead of losing messages).  ``limit`` is kept for
+    the callers and unused.
 
     Returns
     -------
     rclpy.subscription.Subscription
     """
-    box = []
-
-    def callback(msg):
-        handle(msg)
-        sub = box[0]
-        try:
-            with sub.handle:
-                take = sub.handle.take_message
-                for _ in range(limit):
-                    got = take(sub.msg_type, sub.raw)
-                    if got is None:
-                        break
-                    handle(got[0])
-        except Exception:   # the handle went away (shutdown): the executor's path still works
-            pass
-
-    sub = node.create_subscription(msg_type, topic, callback, qos, raw=raw)
-    box.append(sub)
-    return sub
+    return node.create_subscription(msg_type, topic, handle, qos, raw=raw)
 
 
 # --------------------------------------------------------------------------- graph
@@ -301,7 +283,12 @@ class TrajgenNode(Node):
         self._finished = False
         try:
             self.p = declare_parameters(self, self.PARAMS)
-            warn_unknown_overrides(self, self.PARAMS)
+            given = {q.name for q in parameter_overrides or ()}
+            if context is None:         # the global context: initialised from this command line
+                given |= command_line_overrides(
+                    _COMMAND_LINE[-1] if _COMMAND_LINE else sys.argv, name,
+                    self.get_namespace())
+            warn_unknown_overrides(self, self.PARAMS, given)
             self.setup()
         except BaseException:
             self.finish()
@@ -314,6 +301,23 @@ class TrajgenNode(Node):
     def finish(self):
         """Release resources (idempotent); called before the node is destroyed."""
         self._finished = True
+
+
+def _executor():
+    """
+    The executor of a node process: rclpy's ``EventsExecutor`` (C++, takes every waiting
+    message without rebuilding a wait set per message, so a Python subscriber keeps up with
+    accelerated playback), else the ``SingleThreadedExecutor``.
+    """
+    try:
+        from rclpy.experimental import EventsExecutor
+    except ImportError:
+        return SingleThreadedExecutor()
+    return EventsExecutor()
+
+
+#: The command line :func:`run_node` initialised rclpy with (what its node was started with).
+_COMMAND_LINE = []
 
 
 def run_node(node_class, args=None, *, name=None, description=""):
@@ -343,7 +347,12 @@ def run_node(node_class, args=None, *, name=None, description=""):
         parameters, the node's ``exit_code`` otherwise.
     """
     argv = list(sys.argv if args is None else args)
-    own = argv[1:argv.index("--ros-args")] if "--ros-args" in argv else argv[1:]
+    try:
+        own = remove_ros_args(argv)[1:]
+    except RuntimeError as err:      # rclpy's RCLInvalidROSArgsError: a malformed --ros-args
+        rclpy.logging.get_logger(name or node_class.__name__).error(
+            "--ros-args: " + str(err).split(", at ")[0])
+        return EXIT_BAD_INPUT
     if "-h" in own or "--help" in own:
         try:
             print(help_text(name or node_class.__name__, node_class.PARAMS, description))
@@ -357,12 +366,13 @@ def run_node(node_class, args=None, *, name=None, description=""):
         stop.append(signum)
 
     rclpy.init(args=argv, signal_handler_options=SignalHandlerOptions.NO)
+    _COMMAND_LINE[:] = [argv]
     previous = {s: signal.signal(s, on_signal) for s in (signal.SIGINT, signal.SIGTERM)}
     node = None
     code = 0
     try:
         node = node_class()
-        executor = SingleThreadedExecutor()
+        executor = _executor()
         executor.add_node(node)
         while rclpy.ok() and not node.done and not stop:
             executor.spin_once(timeout_sec=0.05)

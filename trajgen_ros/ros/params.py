@@ -15,8 +15,7 @@ from dataclasses import dataclass
 
 from rcl_interfaces.msg import (FloatingPointRange, IntegerRange, ParameterDescriptor,
                                 ParameterType)
-from rclpy.exceptions import (InvalidParameterTypeException, InvalidParameterValueException,
-                              ParameterException)
+from rclpy.exceptions import InvalidParameterValueException
 from rclpy.parameter import Parameter
 
 from trajgen_ros.core.validation import InputError
@@ -138,15 +137,42 @@ class Param:
         return value
 
 
-def _override(node, name):
-    """The command-line / YAML override of ``name`` (a Parameter) or None."""
-    overrides = getattr(node, "_parameter_overrides", None)  # rclpy keeps them here since Dashing
-    return overrides.get(name) if isinstance(overrides, dict) else None
+def _typed(p, value):
+    """``value`` as the parameter's type (an integer for a double is that float); InputError
+    naming the parameter for a value of another type."""
+    t = p.type
+    ok = {ParameterType.PARAMETER_BOOL: lambda v: isinstance(v, bool),
+          ParameterType.PARAMETER_INTEGER: lambda v: isinstance(v, int) and not isinstance(v, bool),
+          ParameterType.PARAMETER_DOUBLE: lambda v: isinstance(v, (int, float))
+          and not isinstance(v, bool),
+          ParameterType.PARAMETER_STRING: lambda v: isinstance(v, str),
+          ParameterType.PARAMETER_STRING_ARRAY: lambda v: isinstance(v, (list, tuple))
+          and all(isinstance(x, str) for x in v),
+          ParameterType.PARAMETER_DOUBLE_ARRAY: lambda v: isinstance(v, (list, tuple))
+          and all(isinstance(x, (int, float)) and not isinstance(x, bool) for x in v)}[t]
+    if not ok(value):
+        raise InputError(p.name, f"must be {_TYPE_WORDS[t]}", _plain(value))
+    if t == ParameterType.PARAMETER_DOUBLE:
+        return float(value)
+    if t == ParameterType.PARAMETER_DOUBLE_ARRAY:
+        return [float(x) for x in value]
+    return list(value) if t == ParameterType.PARAMETER_STRING_ARRAY else value
+
+
+def _plain(value):
+    """A parameter value as Python prints it (rclpy hands arrays over as array.array)."""
+    return list(value) if hasattr(value, "tolist") or type(value).__name__ == "array" else value
 
 
 def declare_parameters(node, params):
     """
-    Declare and validate parameters.
+    Declare and validate parameters, through rclpy's public API only.
+
+    Each parameter is first declared with a dynamically typed descriptor (so an override of
+    any type arrives, the checks here word the error); the validated value then gets the
+    parameter's own descriptor -- type, unit, range, read-only -- with
+    ``Node.set_descriptor``, so ``ros2 param describe`` shows them and ``ros2 param get``
+    the value as its type (``-p time_scale:=10`` is the double 10.0).
 
     Parameters
     ----------
@@ -165,39 +191,73 @@ def declare_parameters(node, params):
     """
     values = {}
     for p in params:
-        ov = _override(node, p.name)
-        if ov is not None and p.type == ParameterType.PARAMETER_DOUBLE \
-                and ov.type_ == Parameter.Type.INTEGER:
-            # `-p time_scale:=10` means 10.0; rclpy's static typing would refuse it.
-            ov = Parameter(p.name, Parameter.Type.DOUBLE, float(ov.value))
-            node._parameter_overrides[p.name] = ov
-        elif ov is not None and p.type == ParameterType.PARAMETER_DOUBLE_ARRAY \
-                and ov.type_ == Parameter.Type.INTEGER_ARRAY:
-            ov = Parameter(p.name, Parameter.Type.DOUBLE_ARRAY, [float(x) for x in ov.value])
-            node._parameter_overrides[p.name] = ov
         default = list(p.default) if isinstance(p.default, tuple) else p.default
-        try:
-            value = node.declare_parameter(p.name, default, p.descriptor()).value
-        except InvalidParameterTypeException:
-            got = ov.value if ov is not None else None
-            raise InputError(p.name, f"must be {_TYPE_WORDS[p.type]}", got) from None
-        except InvalidParameterValueException:
-            got = ov.value if ov is not None else None
-            # Re-check ourselves to word the error like every other one.
-            p.check(got)
-            raise InputError(p.name, "is out of range", got) from None
-        except ParameterException as err:
-            raise InputError(p.name, str(err), ov.value if ov is not None else None) from None
+        loose = ParameterDescriptor(name=p.name, dynamic_typing=True,
+                                    description=p.descriptor().description)
+        value = node.declare_parameter(p.name, default, loose).value
         if value is None:   # an override of an empty list arrives typeless: it is []
-            value = [] if ov is not None and isinstance(default, (list, tuple)) else default
-        values[p.name] = p.check(value)
+            value = [] if isinstance(default, list) else default
+        value = p.check(_typed(p, _plain(value)))
+        param_type = Parameter.Type(p.type)
+        try:
+            node.set_descriptor(p.name, p.descriptor(),
+                                Parameter(p.name, param_type, value).get_parameter_value())
+        except InvalidParameterValueException:
+            raise InputError(p.name, "is out of range", value) from None
+        values[p.name] = value
     return values
 
 
-def warn_unknown_overrides(node, params):
-    """Log one warning per override that names no parameter of this node (a typo)."""
-    known = {p.name for p in params} | set(node._parameters)
-    overrides = getattr(node, "_parameter_overrides", None) or {}
+def command_line_overrides(args, node_name, namespace="/"):
+    """
+    Names of the parameters the ROS arguments ``args`` set for the node ``node_name``:
+    ``-p`` / ``--param NAME:=VALUE`` and the ``ros__parameters`` of a ``--params-file``
+    (keys ``/**``, the node's name or its fully qualified name).
+
+    Returns
+    -------
+    set of str
+    """
+    import yaml
+    fqn = (namespace.rstrip("/") + "/" + node_name) if namespace else "/" + node_name
+    names, ros, it = set(), False, iter(list(args or ()))
+    for arg in it:
+        if arg == "--ros-args":
+            ros = True
+        elif arg == "--":
+            ros = False
+        elif ros and arg in ("-p", "--param"):
+            rule = next(it, "")
+            name = rule.split(":=", 1)[0]
+            if ":" in name:                      # node:name:=value
+                node, name = name.split(":", 1)
+                if node not in (node_name, fqn):
+                    continue
+            names.add(name)
+        elif ros and arg == "--params-file":
+            try:
+                with open(next(it, ""), encoding="utf-8") as f:
+                    tree = yaml.safe_load(f) or {}
+            except (OSError, yaml.YAMLError):
+                continue
+            for key, body in tree.items() if isinstance(tree, dict) else ():
+                if key in ("/**", node_name, fqn, fqn.lstrip("/")) and isinstance(body, dict):
+                    names |= set(_flatten(body.get("ros__parameters") or {}))
+    return names
+
+
+def _flatten(tree, prefix=""):
+    for key, value in tree.items():
+        if isinstance(value, dict):
+            yield from _flatten(value, f"{prefix}{key}.")
+        else:
+            yield f"{prefix}{key}"
+
+
+def warn_unknown_overrides(node, params, overrides):
+    """Log one warning per override (names in ``overrides``) that names no parameter of this
+    node (a typo)."""
+    known = {p.name for p in params} | set(node.list_parameters([], 0).names)
     for name in sorted(set(overrides) - known):
         node.get_logger().warning(f"{name}: not a parameter of this node; ignored "
                                   f"(known: {', '.join(p.name for p in params)})")
