@@ -251,6 +251,32 @@ def test_colcon_installed_generator_plays_and_rejects_bad_parameters(colcon_inst
     assert "Traceback" not in bad.stdout + bad.stderr
 
 
+def test_colcon_installed_player_plays_a_bag_and_rejects_bad_parameters(colcon_install, tmp_path):
+    """``ros2 run trajgen_ros player -p bag:=PATH`` from the install: a 2 s bag at 50x exits 0
+    having played every message; a negative rate exits 2 with one line."""
+    from trajgen_ros.apps import cli
+    scen = tmp_path / "tiny.yaml"
+    scen.write_text("imu_rate_hz: 50\nsegments:\n  - {type: accelerate, duration_s: 2.0, accel_mps2: 1.0}\n")
+    bag = tmp_path / "bag"
+    assert cli.main(["generate", str(scen), "-o", str(bag)]) == 0
+    path = _ros2_run_path(colcon_install, "player")
+    env = _installed_env(colcon_install)
+    env.update(ROS_DOMAIN_ID=str(150 + (os.getpid() + 7) % 50),
+               ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST")
+    ok = subprocess.run([str(path), "--ros-args", "-p", f"bag:={bag}", "-p", "rate:=50.0",
+                         "-p", "discovery_s:=0.0"],
+                        env=env, capture_output=True, text=True, timeout=120, cwd=str(tmp_path))
+    out = ok.stdout + ok.stderr
+    assert ok.returncode == 0, out
+    # metadata + 21 odom + 21 fix + 3 x 100 IMU messages
+    assert "done: 343 messages" in out, out
+    bad = subprocess.run([str(path), "--ros-args", "-p", f"bag:={bag}", "-p", "rate:=-1.0"],
+                         env=env, capture_output=True, text=True, timeout=120, cwd=str(tmp_path))
+    out = bad.stdout + bad.stderr
+    assert bad.returncode == 2 and "rate: must be >= 0, got -1.0" in out, out
+    assert "Traceback" not in out and len([x for x in out.splitlines() if "[ERROR]" in x]) == 1
+
+
 def test_editable_pip_install_puts_the_scripts_in_bin(tmp_path):
     """
     README line 1 runs ``.venv/bin/trajgen`` after ``pip install -e``: the console scripts must
