@@ -268,8 +268,9 @@ def test_colcon_installed_player_plays_a_bag_and_rejects_bad_parameters(colcon_i
                         env=env, capture_output=True, text=True, timeout=120, cwd=str(tmp_path))
     out = ok.stdout + ok.stderr
     assert ok.returncode == 0, out
-    # metadata + 21 odom + 21 fix + 3 x 100 IMU messages
-    assert "done: 343 messages" in out, out
+    from trajgen_ros.io.bag import read_raw
+    total = sum(len(e) for e in read_raw(bag).values())
+    assert total > 300 and f"done: {total} messages" in out, out      # every message of it
     bad = subprocess.run([str(path), "--ros-args", "-p", f"bag:={bag}", "-p", "rate:=-1.0"],
                          env=env, capture_output=True, text=True, timeout=120, cwd=str(tmp_path))
     out = bad.stdout + bad.stderr

@@ -73,7 +73,7 @@ from trajgen_ros.ros.playback import Chunk, Playback, Topic
 #: Largest step of ``/clock`` [s of simulation time], unless one IMU period is longer.
 CLOCK_STEP_S = 0.01
 #: Simulation time encoded per window [s] (the producer thread keeps a few windows ahead).
-WINDOW_S = 10.0
+WINDOW_S = 1.0
 #: tf2_msgs/TFMessage's type name.
 TF_MESSAGE = "tf2_msgs/msg/TFMessage"
 

@@ -55,7 +55,7 @@ ACK_TIMEOUT_S = 10.0
 TICK_S = 0.005
 #: Part of a tick the engine spends publishing and sleeping until the next message is due;
 #: the rest is left to the executor.
-TICK_BUSY = 0.8
+TICK_BUSY = 0.95
 #: Wall time the graph must stay unchanged -- every subscription it shows on the data topics
 #: matched -- before the first message [s]: the subscribers' side of a match completes a
 #: moment after the publishers' (a message sent before it arrives only with the next
