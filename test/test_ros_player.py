@@ -19,7 +19,6 @@ from rosbags.rosbag2 import Writer
 from ros_helpers import (graph, new_domain_id, node_command, node_env, params, same_message,
                          same_messages, wait_for, write_scenario)
 from trajgen_ros.apps import cli
-from trajgen_ros.core import generate as core_generate
 from trajgen_ros.io import messages as m
 from trajgen_ros.io.bag import qos_profile, read_raw, typestore
 from trajgen_ros.ros.common import message_class
@@ -246,13 +245,14 @@ class FirstData:
                                           time.monotonic()), QoSProfile(depth=10))
 
 
-@pytest.mark.xfail(not hasattr(core_generate, "open_stream"), strict=True,
-                   reason="the generator's windows come from core.generate.open_stream; "
-                          "until it exists the run is computed whole before the first window")
 def test_generator_first_message_of_a_long_run_within_2_s(tmp_path):
     """2 h at 100 Hz, discovery_s 0: the first data message leaves <= 2 s after the node
-    starts (the run is encoded window by window ahead of playback, not whole)."""
-    scenario = write_scenario(tmp_path / "long.yaml", duration_s=7200.0, imu_errors="tactical")
+    starts (the run is encoded window by window ahead of playback, not whole; computing and
+    the node used to compute
+    and encode all 720 000 samples before its first message)."""
+    scenario = write_scenario(tmp_path / "long.yaml", imu_errors="tactical", segments=[
+        "  - {type: accelerate, duration_s: 60.0, accel_mps2: 0.1}",
+        "  - {type: hold, duration_s: 7140.0}"])
     with graph() as g:
         probe = g.add_probe(FirstData)
         t0 = time.monotonic()

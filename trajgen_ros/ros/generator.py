@@ -65,6 +65,7 @@ from types import SimpleNamespace
 import numpy as np
 
 from trajgen_ros.io import messages as m
+from trajgen_ros.core.generate import open_stream
 from trajgen_ros.io.cdr import Layout, to_bytes_list
 from trajgen_ros.ros.common import (Param, TrajgenNode, latched_qos, ros_name, run_node,
                                     stream_qos)
@@ -131,49 +132,6 @@ PARAMS = (
 )
 
 PARAMS = tuple(replace(p, choices=_presets()) if p.name == "imu_errors" else p for p in PARAMS)
-
-
-def open_stream(scenario, **kw):
-    """``core.generate.open_stream`` (the run window by window)."""
-    from trajgen_ros.core import generate as g
-    if hasattr(g, "open_stream"):
-        return g.open_stream(scenario, **kw)
-    return _SlicedStream(g.generate(scenario, **kw))
-
-
-class _SlicedStream:
-    """Stand-in for ``core.generate.GenerationStream``: a generated run cut into windows."""
-
-    def __init__(self, gen):
-        self.gen = gen
-        for name in ("scenario", "trajectory", "origin", "inversion", "seed", "error_model"):
-            setattr(self, name, getattr(gen, name))
-        self.dt = gen.imu.dt
-        self.n_imu, self.n_truth = len(gen.imu), len(gen.truth)
-        self.duration = float(gen.trajectory.duration)
-        self.gyro_var, self.accel_var = gen.imu.gyro_var, gen.imu.accel_var
-
-    def windows(self, window_s=None, *, start_index=0):
-        from trajgen_ros.core.samples import ImuSamples, NavStates
-        gen = self.gen
-        r = round(gen.scenario.imu_rate_hz / gen.scenario.truth_rate_hz)
-        step = self.n_imu if window_s is None else max(1, int(round(window_s / self.dt)))
-        ka, index = 0, 0
-        while ka < self.n_imu:
-            kb = min(self.n_imu, ka + step)
-            ja = 0 if ka == 0 else ka // r + 1
-            jb = kb // r + 1
-            if index >= start_index:
-                def imu(s):
-                    return ImuSamples(t=s.t[ka:kb], dt=s.dt, dtheta=s.dtheta[ka:kb],
-                                      dv=s.dv[ka:kb], gyro_var=s.gyro_var, accel_var=s.accel_var)
-                tr = gen.truth
-                truth = NavStates(t=tr.t[ja:jb], q_nb=tr.q_nb[ja:jb], v_n=tr.v_n[ja:jb],
-                                  lat=tr.lat[ja:jb], lon=tr.lon[ja:jb], h=tr.h[ja:jb],
-                                  omega_nb_b=tr.omega_nb_b[ja:jb], a_n=tr.a_n[ja:jb])
-                yield SimpleNamespace(index=index, imu=imu(gen.imu), ideal_imu=imu(gen.ideal_imu),
-                                      truth=truth, t_end=kb * self.dt)
-            ka, index = kb, index + 1
 
 
 def encode_run(gen, *, start_time, frames, metadata=True):
