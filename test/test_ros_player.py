@@ -264,3 +264,55 @@ def test_generator_first_message_of_a_long_run_within_2_s(tmp_path):
               f"{resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024:.0f} MB")
         g.remove(gen)
     assert latency <= 2.0, latency
+
+
+def split_bag(path, parts):
+    """A bag split into ``len(parts)`` storage files, as ``ros2 bag record --max-bag-size``
+    leaves it: each file written by rosbags (``parts``: lists of (topic, stamp, bytes) in time
+    order), then one metadata.yaml listing them all."""
+    import shutil
+
+    import yaml
+    from trajgen_ros.io.bag import STORAGES
+    ts = typestore()
+    infos = []
+    for k, msgs in enumerate(parts):
+        part = path.parent / f"{path.name}_part{k}"
+        w = Writer(part, version=9, storage_plugin=STORAGES["mcap"])
+        w.open()
+        conn = w.add_connection("/imu", "sensor_msgs/msg/Imu", typestore=ts,
+                                offered_qos_profiles=[qos_profile(depth=10)])
+        for _, st, data in msgs:
+            w.write(conn, st, data)
+        w.close()
+        infos.append(yaml.safe_load((part / "metadata.yaml").read_text())
+                     ["rosbag2_bagfile_information"])
+        path.mkdir(exist_ok=True)
+        name = f"{path.name}_{k}.mcap"
+        shutil.copy(part / f"{part.name}.mcap", path / name)
+        infos[-1]["files"][0]["path"] = name
+    meta = infos[0]
+    meta["files"] = [i["files"][0] for i in infos]
+    meta["relative_file_paths"] = [f["path"] for f in meta["files"]]
+    meta["message_count"] = sum(i["message_count"] for i in infos)
+    meta["duration"]["nanoseconds"] = (infos[-1]["starting_time"]["nanoseconds_since_epoch"]
+                                       + infos[-1]["duration"]["nanoseconds"]
+                                       - meta["starting_time"]["nanoseconds_since_epoch"])
+    meta["topics_with_message_count"][0]["message_count"] = meta["message_count"]
+    (path / "metadata.yaml").write_text(yaml.safe_dump({"rosbag2_bagfile_information": meta}))
+
+
+def test_split_bag_plays_every_file_in_time_order(tmp_path):
+    t0 = 1_000_000_000_000
+    msgs = [("/imu", t0 + k * 10_000_000, _imu_bytes(t0 + k * 10_000_000, k)) for k in range(90)]
+    bag = tmp_path / "split"
+    split_bag(bag, [msgs[:30], msgs[30:60], msgs[60:]])
+    assert sorted(p.name for p in bag.glob("*.mcap")) == [f"split_{k}.mcap" for k in range(3)]
+    with graph() as g:
+        probe = g.add_probe(lambda c: Probe(c, topics=("/imu",)))
+        player = g.add(lambda c: PlayerNode(context=c, parameter_overrides=params(
+            bag=str(bag), rate=0.0, wait_for_subscriptions=1)))
+        assert g.join(player, 60)
+        assert wait_for(lambda: len(probe.got["/imu"]) >= 90, 5.0)
+        got = list(probe.got["/imu"])
+    assert same_messages(got, [d for _, _, d in msgs])
