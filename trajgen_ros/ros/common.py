@@ -202,10 +202,10 @@ def drain_subscription(node, msg_type, topic, handle, qos, *, raw=True, limit=DR
     """
     A subscription handing each message to ``handle`` in order (``raw``: the CDR bytes).
 
-    The executor takes one message per ready subscription per wait; rclpy offers no public
-    call that takes the waiting backlog in one go, so none is used (a reliable keep-all
-    publisher waits for this subscriber instead of losing messages).  ``limit`` is kept for
-    the callers and unused.
+    rclpy offers no public call that takes the waiting backlog in one go; a node process
+    spins the ``EventsExecutor`` (:func:`run_node`), which takes what is waiting without a
+    wait set per message, and a reliable keep-all publisher waits for a subscriber that falls
+    behind instead of losing messages.  ``limit`` is kept for the callers and unused.
 
     Returns
     -------

@@ -59,6 +59,7 @@ after ``wait_timeout_s`` with a warning naming what did not match.
 
 
 import math
+import time
 from dataclasses import replace
 from types import SimpleNamespace
 
@@ -243,7 +244,6 @@ class GeneratorNode(TrajgenNode):
     # ----------------------------------------------------------------- set-up
 
     def setup(self):
-        import time
         self.created = time.monotonic()             # discovery runs from here, in DDS threads
         from trajgen_ros.config import load_scenario
         p = self.p
