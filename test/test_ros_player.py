@@ -316,3 +316,23 @@ def test_split_bag_plays_every_file_in_time_order(tmp_path):
         assert wait_for(lambda: len(probe.got["/imu"]) >= 90, 5.0)
         got = list(probe.got["/imu"])
     assert same_messages(got, [d for _, _, d in msgs])
+
+
+def test_loop_plays_again_later_by_the_length_of_the_part(tmp_path):
+    """Pass k is moved by k * ceil(length + /clock step) s -- bag times and header stamps --
+    so time never runs backwards; the recorded stamps themselves are kept in pass 0."""
+    bag = tmp_path / "foreign"
+    sent = foreign_bag(bag)
+    stamps = [st for st, _ in sent["/imu"]]
+    with graph() as g:
+        probe = g.add_probe(lambda c: Probe(c, topics=("/imu",)))
+        g.add(lambda c: PlayerNode(context=c, parameter_overrides=params(
+            bag=str(bag), rate=20.0, loop=True, topics=["/imu"], wait_for_subscriptions=1)))
+        assert wait_for(lambda: len(probe.got["/imu"]) >= 250, 30.0)
+        got = [bytes(raw) for raw in probe.got["/imu"][:250]]
+    heads = [int(s) * 10 ** 9 + int(n) for s, n in
+             (np.frombuffer(raw[4:12], dtype="<i4,<u4")[0] for raw in got)]
+    # the bag spans 2 s (latched message at t0, IMU t0 + 0.02 ... t0 + 2.0 s): period 3 s
+    period = 3 * 10 ** 9
+    expect = [st + k * period for k in range(3) for st in stamps][:250]
+    assert heads == expect

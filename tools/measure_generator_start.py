@@ -1,9 +1,10 @@
 """
 Start-up latency and peak memory of the generator node on a long run.
 
-``python tools/measure_generator_start.py [HOURS [IMU_RATE_HZ [PLAY_S]]]`` starts the generator
-as a process (``discovery_s 0``, real time) on a scenario of HOURS hours (default 10) at
-IMU_RATE_HZ (default 100), subscribes to ``imu/delta_theta``, and prints the wall time from
+``python tools/measure_generator_start.py [HOURS [IMU_RATE_HZ [PLAY_S [SEGMENT]]]]`` starts the
+generator as a process (``discovery_s 0``, real time) on a scenario of HOURS hours (default 10)
+at IMU_RATE_HZ (default 100) -- a short acceleration, then SEGMENT (``coning``, default, or
+``hold``) --, subscribes to ``imu/delta_theta``, and prints the wall time from
 the process start to the first data message and the process's peak RSS (``VmHWM``) after
 PLAY_S seconds (default 10) of playback.
 """
@@ -36,6 +37,8 @@ def main(argv):
     hours = float(argv[0]) if argv else 10.0
     rate = float(argv[1]) if len(argv) > 1 else 100.0
     play_s = float(argv[2]) if len(argv) > 2 else 10.0
+    segment = argv[3] if len(argv) > 3 else "coning"
+    rest = ("cone_angle_deg: 1.0, frequency_hz: 1.0" if segment == "coning" else "").strip()
     seconds = hours * 3600.0
     scenario = Path(tempfile.mkdtemp(prefix="trajgen_start_")) / "long.yaml"
     scenario.write_text(
@@ -43,8 +46,8 @@ def main(argv):
         f"initial: {{speed_mps: 5.0}}\nimu_rate_hz: {rate:g}\ntruth_rate_hz: 10\n"
         "imu_errors: tactical\nsegments:\n"
         f"  - {{type: accelerate, duration_s: {seconds * 0.001!r}, accel_mps2: 0.1}}\n"
-        f"  - {{type: coning, duration_s: {seconds * 0.999!r}, cone_angle_deg: 1.0, "
-        "frequency_hz: 1.0}\n")
+        f"  - {{type: {segment}, duration_s: {seconds * 0.999!r}"
+        + (f", {rest}" if rest else "") + "}\n")
     domain = reserve_domain_id()
     env = dict(os.environ, ROS_DOMAIN_ID=str(domain), ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST",
                PYTHONPATH=str(REPO) + os.pathsep + os.environ.get("PYTHONPATH", ""))
@@ -75,7 +78,7 @@ def main(argv):
         gen.wait(30)
         node.destroy_node()
         rclpy.try_shutdown(context=ctx)
-    print(f"{hours:g} h at {rate:g} Hz: first data message {latency:.2f} s after start, "
+    print(f"{hours:g} h at {rate:g} Hz ({segment}): first data message {latency:.2f} s after start, "
           f"peak RSS {rss:.0f} MB after {play_s:g} s of playback")
 
 
