@@ -499,7 +499,7 @@ def recover(path, *, field="bag"):
             part.close()
         raise InputError(field, err.message if hasattr(err, "message") else str(err),
                          str(file)) from None
-    except (OSError, sqlite3.Error) as err:
+    except (OSError, sqlite3.Error, UnicodeDecodeError, struct.error, MemoryError) as err:
         for part in parts:
             part.close()
         raise InputError(field, "not a readable rosbag2 bag (" + type(err).__name__ + ": "

@@ -439,6 +439,8 @@ class _SensorStream:
         if self.ideal:
             return x.copy()
         n = x.shape[0]
+        # matrix products as in the one-call model (a row's result does not depend on the
+        # number of rows: test_generate_stream cuts runs into blocks of 1, 2, ... rows)
         y = x.copy() if self.gain_t is None else x @ self.gain_t
         if dv_true is not None and self.gsens_t is not None:
             y = y + dv_true @ self.gsens_t
