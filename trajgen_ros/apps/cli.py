@@ -69,6 +69,16 @@ def _float(name):
     return _number(name, positive=False)
 
 
+def _integer(name):
+    """argparse type: an integer (its range is checked by the command, as an InputError)."""
+    def conv(text):
+        try:
+            return int(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"{name}: must be an integer, got {text!r}") from None
+    return conv
+
+
 def _seed(text):
     try:
         x = int(text)
@@ -139,6 +149,28 @@ def build_parser():
     pr.add_argument("-o", "--output", required=True, help="output folder")
     pr.add_argument("--quick", action="store_true",
                     help="shorter runs and 6 rates (the test suite's setting)")
+
+    mc = sub.add_parser("montecarlo", help="N runs under the IMU error model through one INS: "
+                                           "per-run rows, mean / sigma envelopes, figures")
+    mc.add_argument("scenario", help="scenario YAML file or shipped scenario name")
+    mc.add_argument("--runs", type=_integer("--runs"), required=True, help="number of runs N > 0")
+    mc.add_argument("--algorithm", choices=tuple(ALGORITHMS), required=True)
+    mc.add_argument("--workers", type=_integer("--workers"), default=None,
+                    help="local worker processes (default: the number of CPUs)")
+    mc.add_argument("--scheduler", default=None,
+                    help="address of a Dask scheduler: run there instead (needs the 'cluster' "
+                         "extra)")
+    mc.add_argument("--seed", type=_seed, default=0,
+                    help="root seed; run i draws from SeedSequence(seed).spawn(N)[i]")
+    mc.add_argument("--errors", default=None,
+                    help="IMU error preset instead of the scenario's imu_errors")
+    mc.add_argument("--imu-rate", type=_positive_float("--imu-rate"), default=None,
+                    help="IMU rate [Hz] (default: the scenario's)")
+    mc.add_argument("--points", type=_integer("--points"), default=None,
+                    help="points of the decimated time grid (default 201)")
+    mc.add_argument("--resume", action="store_true",
+                    help="continue the stopped campaign in the output folder")
+    mc.add_argument("-o", "--output", required=True, help="campaign folder (new or empty)")
 
     d = sub.add_parser("demo", help="the live pipeline end to end on the default scenario")
     d.add_argument("--scenario", default="default")
@@ -268,6 +300,15 @@ def cmd_proof(args):
     return proof.run(args.output, quick=args.quick)
 
 
+def cmd_montecarlo(args):
+    from trajgen_ros.apps import montecarlo
+    return montecarlo.run(args.scenario, runs=args.runs, algorithm=args.algorithm,
+                          output=args.output, workers=args.workers, scheduler=args.scheduler,
+                          seed=args.seed, resume=args.resume, errors=args.errors,
+                          imu_rate_hz=args.imu_rate,
+                          points=montecarlo.DEFAULT_POINTS if args.points is None else args.points)
+
+
 def cmd_demo(args):
     from trajgen_ros.apps import demo
     return demo.run_demo(scenario=args.scenario, time_scale=args.time_scale, output=args.output)
@@ -275,6 +316,7 @@ def cmd_demo(args):
 
 COMMANDS = {"generate": cmd_generate, "ins": cmd_ins, "compare": cmd_compare,
             "reindex": cmd_reindex, "paper": cmd_paper, "proof": cmd_proof, "demo": cmd_demo}
+COMMANDS["montecarlo"] = cmd_montecarlo
 
 
 def main(argv=None):
