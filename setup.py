@@ -54,6 +54,8 @@ setup(
         "numba",
         "pyyaml",
         "rosbags>=0.11",
+        # the progress bar of trajgen montecarlo
+        "tqdm",
     ],
     extras_require={
         # ROS 2 Jazzy from PyPI; not needed (and not wanted) with Jazzy from apt.
@@ -74,6 +76,12 @@ setup(
             # test_packaging builds a wheel without build isolation; setuptools < 70.1
             # (Python 3.11's bundled one) needs the wheel package for bdist_wheel
             "wheel",
+            # test_montecarlo runs a campaign on a Dask LocalCluster
+            "distributed",
+        ],
+        # trajgen montecarlo --scheduler ADDRESS: the runs on a Dask distributed cluster
+        "cluster": [
+            "distributed",
         ],
         "plot": [
             "matplotlib",
