@@ -41,7 +41,11 @@ Rows
 
 6. throughput (:mod:`benchmarks.throughput`): the INS per algorithm on an hour of 1 kHz data,
    compiled loop against the same steps in Python; generation per segment type at 1 kHz.
-7. live: the generator at ``time_scale: 0`` against the fastest fixed time scale that the same
+7. montecarlo (:mod:`benchmarks.montecarlo`): ``trajgen montecarlo`` runs per minute on an hour
+   at 100 Hz with the tactical preset (the ideal increments generated once, one worker process
+   per CPU) against a loop that generates each run again in one process; the runs' final
+   errors must be equal bit for bit.
+8. live: the generator at ``time_scale: 0`` against the fastest fixed time scale that the same
    subscribers (recorder and ins node, as processes) follow without loss
    (:mod:`benchmarks.live`); skipped with a message without rclpy.
 
@@ -67,6 +71,7 @@ import numpy as np
 
 from benchmarks.common import INS_AGREEMENT, RATIO_MEANING, Row, bench_scenario
 from benchmarks.live import bench_live
+from benchmarks.montecarlo import bench_montecarlo
 from benchmarks.throughput import bench_generate_per_type, bench_ins_algorithms
 from benchmarks.report import format_table, summary
 from benchmarks.rows import bench_bag, bench_encoding, bench_generate, bench_imu, bench_strapdown
@@ -136,6 +141,8 @@ def run(quick=False):
     lap("generate")
     bench_ins_algorithms(quick, rows, checks)
     lap("ins_algorithms")
+    bench_montecarlo(quick, rows, checks)
+    lap("montecarlo")
     data = {"scenario": label, "duration_s": float(gen.trajectory.duration),
             "imu_samples_100hz": len(gen.imu), "truth_samples": len(gen.truth),
             "repeat": repeat, "section_s": section_s}

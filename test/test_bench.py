@@ -25,7 +25,7 @@ if str(REPO) not in sys.path:           # benchmarks/ is a folder of the checkou
 
 from benchmarks import bench  # noqa: E402
 
-SECTIONS = {"encode", "bag", "imu", "ins", "generate", "live"}
+SECTIONS = {"encode", "bag", "imu", "ins", "generate", "montecarlo", "live"}
 
 
 @pytest.fixture(scope="module")
@@ -63,7 +63,8 @@ def test_fairness_and_agreement_checks_hold(quick_run):
     checks = doc["checks"]
     assert set(checks) == {"encode_bytes_identical", "bag_contents_identical",
                            "imu_exact_more_accurate", "ins_agrees_with_baseline",
-                           "live_time_scale_0_lossless", "ins_compiled_agrees_with_python"}
+                           "live_time_scale_0_lossless", "ins_compiled_agrees_with_python",
+                           "montecarlo_runs_match_baseline"}
     for name, c in checks.items():
         assert c["ok"] is True, (name, c)
     assert checks["encode_bytes_identical"]["mismatches"] == 0

@@ -40,6 +40,8 @@ PREDICTED = ("roll_rad", "pitch_rad", "yaw_rad", "tilt_east_rad", "tilt_north_ra
              "vel_east_mps", "vel_north_mps", "vel_up_mps", "pos_east_m", "pos_north_m",
              "pos_up_m")
 _POLL_S = 0.2
+#: Seconds between two rewrites of summary.csv during a campaign.
+_SUMMARY_EVERY_S = 5.0
 
 
 def _version():
@@ -62,8 +64,7 @@ def campaign_identity(sc, model, *, algorithm, seed, points):
         digest = hashlib.sha256(Path(sc.source).read_bytes()).hexdigest() if sc.source else ""
     except OSError:
         digest = ""
-    ident = {"scenario": sc.name, "scenario_file": str(sc.source or ""),
-             "scenario_sha256": digest, "imu_rate_hz": float(sc.imu_rate_hz),
+    ident = {"scenario": sc.name, "scenario_sha256": digest, "imu_rate_hz": float(sc.imu_rate_hz),
              "truth_rate_hz": float(sc.truth_rate_hz), "errors": model.name,
              "error_config": model.config, "algorithm": algorithm, "seed": int(seed),
              "points": int(points), "version": _version()}
@@ -222,15 +223,28 @@ def run(scenario, *, runs, algorithm, output, workers=None, scheduler=None, seed
         print(f"errors     {model.describe()}", file=out)
         print(f"campaign   {runs} runs of {algorithm}, seed {seed}, on {executor.describe()}"
               + (f"; {len(store.finished)} already finished" if resume else ""), file=out)
-        stopped = _execute(executor, campaign, store, runs, err_out)
+        predicted = {}
+
+        def on_commit(force=False):
+            """Keep summary.csv current (at most every few seconds); predict once."""
+            if store.t_grid is None:
+                return
+            if "p" not in predicted:
+                predicted["p"] = theory.predict(model, gen.truth, gen.ideal_imu,
+                                                earth_rate=sc.earth_rate,
+                                                gravity_model=sc.gravity_model,
+                                                t_out=store.t_grid)
+                predicted["at"] = -np.inf
+            now = time.monotonic()
+            if force or now - predicted["at"] >= _SUMMARY_EVERY_S:
+                predicted["at"] = now
+                return store.write_summary(predicted["p"])
+
+        stopped = _execute(executor, campaign, store, runs, err_out, on_commit)
     finally:
         executor.close(wait=True)
-    t_grid = store.envelopes()[0] if store.envelopes() is not None else None
-    prediction = None
-    if t_grid is not None:
-        prediction = theory.predict(model, gen.truth, gen.ideal_imu, earth_rate=sc.earth_rate,
-                                    gravity_model=sc.gravity_model, t_out=t_grid)
-    summary = store.write_summary(prediction)
+    summary = on_commit(force=True)
+    prediction = predicted.get("p")
     figures = []
     if plots and summary is not None:
         from .plots import plot_envelopes
@@ -265,7 +279,7 @@ def run(scenario, *, runs, algorithm, output, workers=None, scheduler=None, seed
     return 0
 
 
-def _execute(executor, campaign, store, runs, err_out):
+def _execute(executor, campaign, store, runs, err_out, on_commit):
     """Run every run not yet finished; True if stopped by Ctrl-C before the end."""
     todo = iter([i for i in range(runs) if i not in store.finished])
     bar = _progress(runs, len(store.finished), err_out)
@@ -291,6 +305,7 @@ def _execute(executor, campaign, store, runs, err_out):
                 for f in executor.wait(list(inflight), _POLL_S):
                     inflight.pop(f)
                     store.commit(executor.result(f))
+                    on_commit()
                     if bar is not None:
                         bar.update(1)
                 fill()

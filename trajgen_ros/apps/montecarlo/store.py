@@ -12,7 +12,8 @@ Files
     One row per time of the decimated grid: ``t_s``, ``runs``, then ``<component>_mean``,
     ``<component>_std`` (sample sigma over the runs), ``<component>_pred_mean``,
     ``<component>_pred_std`` (the linear error model of :mod:`.theory`; empty where there is
-    no prediction, for the norms).
+    no prediction, for the norms).  Rewritten every few seconds during a campaign and at its
+    end.
 ``state.npz``
     The running sums: Welford mean and M2 over the runs ``0 .. next-1`` (added in run order,
     so the numbers do not depend on which run finished first), and the series of runs
@@ -94,9 +95,13 @@ class Store:
 
     def create(self):
         """Start a new campaign in an empty (or missing) folder."""
-        self.out.mkdir(parents=True, exist_ok=True)
-        _atomic_write(self.out / ROWS, _csv_text([ROW_HEADER]).encode())
-        self._write_manifest()
+        try:
+            self.out.mkdir(parents=True, exist_ok=True)
+            _atomic_write(self.out / ROWS, _csv_text([ROW_HEADER]).encode())
+            self._write_manifest()
+        except OSError as exc:
+            raise InputError("--output", "cannot write there "
+                             f"({exc.strerror or type(exc).__name__})", str(self.out)) from None
 
     def resume(self, field):
         """
@@ -117,10 +122,6 @@ class Store:
             if theirs.get(key) != ours:
                 raise InputError(field, f"holds a different campaign ({key} "
                                  f"{theirs.get(key)!r} there, {ours!r} here)", str(self.out))
-        done = max((int(k) for k in manifest.get("status", {})), default=-1)
-        if done >= self.runs:
-            raise InputError("--runs", f"is smaller than the runs already in {self.out}",
-                             self.runs)
         self.messages = {int(k): v for k, v in manifest.get("failures", {}).items()}
         if (self.out / STATE).exists():
             with np.load(self.out / STATE) as z:
@@ -132,6 +133,9 @@ class Store:
                 for i, s in zip(z["pending_runs"].tolist(), range(len(z["pending_runs"]))):
                     self.pending[i] = z["pending_series"][s] if z["pending_ok"][s] else None
             self.status = {i: ("done" if ok else "failed") for i, ok in status.items()}
+        if self.status and max(self.status) >= self.runs:
+            raise InputError("--runs", f"is smaller than the {max(self.status) + 1} runs "
+                             f"already in {self.out}", self.runs)
         kept = [ROW_HEADER]
         with open(self.out / ROWS, newline="") as fh:
             for row in csv.reader(fh):
