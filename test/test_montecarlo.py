@@ -295,3 +295,21 @@ def test_unreachable_scheduler_fails_within_10_s(capsys, scenario_file, tmp_path
     assert time.monotonic() - t0 < 10.0
     assert line.startswith("trajgen: error: --scheduler: cannot reach the Dask scheduler")
     assert line.endswith("got 'tcp://127.0.0.1:9'")
+
+
+def test_resume_dir_of_a_complete_campaign_recomputes_nothing(capsys, local_run, scenario_file):
+    before = {n: (local_run["out"] / n).read_bytes() for n in COMPARED}
+    status = cli.main(["montecarlo", str(scenario_file), "--runs", str(RUNS), "--algorithm",
+                       "three_sample", "--seed", "7", "--workers", "1",
+                       "--resume", str(local_run["out"])])
+    text = capsys.readouterr().out
+    assert status == 0, text
+    assert f"{RUNS} already finished" in text
+    for name in COMPARED:
+        assert (local_run["out"] / name).read_bytes() == before[name], name
+
+
+def test_output_is_required_without_resume_dir(capsys, scenario_file):
+    line = _cli_error(capsys, ["montecarlo", str(scenario_file), "--runs", "3", "--algorithm",
+                               "three_sample"])
+    assert line == "trajgen: error: --output: is required (or --resume DIR)"

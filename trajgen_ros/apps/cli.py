@@ -168,9 +168,10 @@ def build_parser():
                     help="IMU rate [Hz] (default: the scenario's)")
     mc.add_argument("--points", type=_integer("--points"), default=None,
                     help="points of the decimated time grid (default 201)")
-    mc.add_argument("--resume", action="store_true",
-                    help="continue the stopped campaign in the output folder")
-    mc.add_argument("-o", "--output", required=True, help="campaign folder (new or empty)")
+    mc.add_argument("--resume", nargs="?", const=True, default=False, metavar="DIR",
+                    help="continue the stopped campaign in DIR (or in the -o folder)")
+    mc.add_argument("-o", "--output", default=None,
+                    help="campaign folder (new or empty; required unless --resume DIR)")
 
     d = sub.add_parser("demo", help="the live pipeline end to end on the default scenario")
     d.add_argument("--scenario", default="default")
@@ -302,9 +303,17 @@ def cmd_proof(args):
 
 def cmd_montecarlo(args):
     from trajgen_ros.apps import montecarlo
+    output = args.output
+    if isinstance(args.resume, str):
+        if output is not None and output != args.resume:
+            raise InputError("--resume", f"names another folder than --output {output}",
+                             args.resume)
+        output = args.resume
+    if output is None:
+        raise InputError("--output", "is required (or --resume DIR)", None, show_value=False)
     return montecarlo.run(args.scenario, runs=args.runs, algorithm=args.algorithm,
-                          output=args.output, workers=args.workers, scheduler=args.scheduler,
-                          seed=args.seed, resume=args.resume, errors=args.errors,
+                          output=output, workers=args.workers, scheduler=args.scheduler,
+                          seed=args.seed, resume=bool(args.resume), errors=args.errors,
                           imu_rate_hz=args.imu_rate,
                           points=montecarlo.DEFAULT_POINTS if args.points is None else args.points)
 
