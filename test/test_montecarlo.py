@@ -186,14 +186,59 @@ def test_prediction_matches_the_closed_forms_with_biases_and_vrw():
         np.testing.assert_allclose(pred.std[name][1:], closed["attitude_std"][1:, j], rtol=5e-3)
     for j, name in enumerate(("vel_east_mps", "vel_north_mps", "vel_up_mps")):
         np.testing.assert_allclose(pred.std[name][1:], closed["velocity_std"][1:, j], rtol=5e-3)
-    # a fixed gyro bias: the mean tilt grows as b t, the velocity as g b t^2 / 2
-    biased = parse_error_model({"gyro": {"bias_deg_h": [0.0, 0.0, 0.0]},
-                                "accel": {"bias_ug": [500.0, 0.0, 0.0]}})
+    # fixed accelerometer bias: the velocity grows as b_a t, the position as b_a t^2 / 2
+    biased = parse_error_model({"accel": {"bias_ug": [500.0, 0.0, 0.0]}})
     pred_b = theory.predict(biased, gen.truth, gen.ideal_imu, earth_rate=True,
                             gravity_model="wgs84", t_out=t)
     b_a = 500e-6 * 9.80665             # body x = forward = North at yaw 0
     np.testing.assert_allclose(pred_b.mean["vel_north_mps"][1:], b_a * t[1:], rtol=5e-3)
     np.testing.assert_allclose(pred_b.mean["pos_north_m"][1:], b_a * t[1:] ** 2 / 2, rtol=5e-3)
+
+
+def test_fixed_biases_predicted_mean_is_what_the_ins_does():
+    """
+    Fixed gyro and accelerometer biases, no noise: one run is the mean.  The tilt grows as
+    phi = C b t, the horizontal velocity as g phi t / 2 + (C b_a) t, the position one
+    integral further.  The INS must follow the linear model to 1 % of each component's largest
+    value (the model neglects second-order tilt terms, ~ phi ~ 2e-3); the closed forms, which
+    also neglect the Earth-rate rotation of phi (Omega t / 2 ~ 2e-3) and the Coriolis term
+    2 Omega sin(lat) t / 3 ~ 2e-3 of the other horizontal velocity (larger by 10 here: 2 %),
+    must agree with the model to 3 %.
+    """
+    from trajgen_ros.core.errors import parse_error_model
+    from trajgen_ros.core.generate import generate
+    from trajgen_ros.core.scenario import parse_scenario
+    from trajgen_ros.apps.montecarlo.runs import NAMES, Campaign, run_one
+    import yaml
+
+    data = yaml.safe_load(SCENARIO)
+    data["initial"]["yaw_deg"] = 0.0       # FLU body x = North, y = West, z = Up
+    sc = parse_scenario(data, name="static")
+    gen = generate(sc, ideal=True)
+    b_g = np.array([5.0, -3.0, 8.0]) * math.pi / 180.0 / 3600.0
+    b_a = np.array([200.0, -100.0, 50.0]) * 1e-6 * 9.80665
+    model = parse_error_model({"gyro": {"bias_rad_s": b_g.tolist()},
+                               "accel": {"bias_m_s2": b_a.tolist()}})
+    run = run_one(Campaign(truth=gen.truth, ideal_imu=gen.ideal_imu, model=model,
+                           algorithm="three_sample", gravity_model="wgs84", earth_rate=True,
+                           seed=0, points=31), 0)
+    t = run.t_grid
+    pred = theory.predict(model, gen.truth, gen.ideal_imu, earth_rate=True,
+                          gravity_model="wgs84", t_out=t)
+    enu = lambda b: np.array([-b[1], b[0], b[2]])          # noqa: E731 - body -> ENU at yaw 0
+    phi, acc, g = enu(b_g)[None] * t[:, None], enu(b_a), 9.80594
+    closed = {"tilt_east_rad": phi[:, 0], "tilt_north_rad": phi[:, 1], "heading_rad": phi[:, 2],
+              "vel_east_mps": g * phi[:, 1] * t / 2 + acc[0] * t,
+              "vel_north_mps": -g * phi[:, 0] * t / 2 + acc[1] * t,
+              "pos_east_m": g * phi[:, 1] * t ** 2 / 6 + acc[0] * t ** 2 / 2,
+              "pos_north_m": -g * phi[:, 0] * t ** 2 / 6 + acc[1] * t ** 2 / 2}
+    for name, expected in closed.items():
+        measured = run.series[:, NAMES.index(name)]
+        scale = np.max(np.abs(expected))
+        np.testing.assert_allclose(pred.mean[name], expected, rtol=0, atol=0.03 * scale,
+                                   err_msg=name)
+        np.testing.assert_allclose(measured, pred.mean[name], rtol=0, atol=0.01 * scale,
+                                   err_msg=name)
 
 
 def test_dask_local_cluster_gives_the_same_numbers(local_run, scenario_file, tmp_path):
