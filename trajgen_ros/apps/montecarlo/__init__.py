@@ -197,6 +197,8 @@ def run(scenario, *, runs, algorithm, output, workers=None, scheduler=None, seed
             continue
         if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value <= 0:
             raise InputError(name, "must be an integer > 0", value)
+    if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
+        raise InputError("--seed", "must be an integer >= 0", seed)
     if points < 2:
         raise InputError("--points", "must be at least 2", points)
     if algorithm not in ALGORITHMS:

@@ -35,7 +35,7 @@ from pathlib import Path
 
 import numpy as np
 
-from trajgen_ros.core.validation import InputError
+from trajgen_ros.core.validation import InputError, ProgrammingError
 
 from .runs import NAMES, STATS
 
@@ -170,7 +170,8 @@ class Store:
                 self.count = np.zeros(shape[0])
                 self.mean, self.m2 = np.zeros(shape), np.zeros(shape)
             elif not np.array_equal(self.t_grid, result.t_grid):
-                raise RuntimeError(f"run {result.index}: time grid differs from the campaign's")
+                raise ProgrammingError(f"run {result.index}: time grid differs from the "
+                                       "campaign's (runs must share their stamps)")
             self.pending[result.index] = result.series
         else:
             self.pending[result.index] = None
