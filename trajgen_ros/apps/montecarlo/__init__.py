@@ -80,8 +80,8 @@ def _check_output(out, resume):
             raise InputError("--resume", "no campaign to resume: the folder does not exist",
                              str(out))
     elif out.is_dir() and any(out.iterdir()):
-        raise InputError("--output", "exists and is not empty (--resume continues the campaign in it)",
-                         str(out))
+        raise InputError("--output", "exists and is not empty (--resume continues the campaign "
+                         "in it)", str(out))
     return out
 
 

@@ -45,9 +45,12 @@ variance: the turn-on bias), first-order Gauss-Markov (``b' = -b / tau + w``,
 ``E[w w] = 2 sigma^2 / tau``), random walk (``b' = w``, ``E[w w] = K^2``) and the white noise
 ``N`` as process noise; scale factor, misalignment and g-sensitivity are deterministic and force
 the mean through the ideal rates.  Quantization (bounded by the carry, no growth) and saturation
-are not modelled.  Mean and covariance are propagated exactly for piecewise-constant ``F``
-(``Phi = exp(F h)``) with the process noise by the trapezoid rule.  The Euler-angle errors are
-the linear map of ``phi`` at the true attitude (differentiated numerically).
+are not modelled, nor are second-order terms: the tilt shortens the vertical specific force by
+``g |phi|^2 / 2`` (always downward), which shows in the vertical channel once the tilt reaches
+about 10 mrad (an hour of a tactical-grade IMU).  Mean and covariance are propagated exactly
+for piecewise-constant ``F`` (``Phi = exp(F h)``) with the process noise by the trapezoid rule.
+The Euler-angle errors are the linear map of ``phi`` at the true attitude (differentiated
+numerically).
 """
 
 from dataclasses import dataclass
@@ -106,18 +109,20 @@ def closed_form_static(model, t, g):
     var_phi = gy.white ** 2 * t + (gy.turn_on_bias * t) ** 2
     var_v = ac.white ** 2 * t + (ac.turn_on_bias * t) ** 2
     # horizontal velocity through the tilt: dv_E' = g phi_N, dv_N' = -g phi_E
-    tilt_n, tilt_e = gy.white[1] ** 2, gy.white[0] ** 2
-    var_v[:, 0] += g * g * (tilt_n * t[:, 0] ** 3 / 3.0 + (gy.turn_on_bias[1] * t[:, 0] ** 2 / 2) ** 2)
-    var_v[:, 1] += g * g * (tilt_e * t[:, 0] ** 3 / 3.0 + (gy.turn_on_bias[0] * t[:, 0] ** 2 / 2) ** 2)
+    s = t[:, 0]
+    for vel_axis, tilt_axis in ((0, 1), (1, 0)):
+        var_v[:, vel_axis] += g * g * (gy.white[tilt_axis] ** 2 * s ** 3 / 3.0
+                                       + (gy.turn_on_bias[tilt_axis] * s * s / 2.0) ** 2)
     return {"attitude_std": np.sqrt(var_phi), "velocity_std": np.sqrt(var_v)}
 
 
 def _sensor_inputs(sensor):
     """Initial mean / variance and noise density of the error states of one sensor triad."""
     gm_tau = np.where(np.isfinite(sensor.gm_tau), sensor.gm_tau, np.inf)
+    gm_var = np.array(sensor.gm_sigma) ** 2
     return {"bias_mean": np.array(sensor.bias), "bias_var": np.array(sensor.turn_on_bias) ** 2,
-            "gm_var": np.array(sensor.gm_sigma) ** 2, "gm_tau": gm_tau,
-            "gm_q": np.where(np.isfinite(gm_tau), 2.0 * np.array(sensor.gm_sigma) ** 2 / gm_tau, 0.0),
+            "gm_var": gm_var, "gm_tau": gm_tau,
+            "gm_q": np.where(np.isfinite(gm_tau), 2.0 * gm_var / gm_tau, 0.0),
             "rw_q": np.array(sensor.rw) ** 2, "white_q": np.array(sensor.white) ** 2,
             "gain": sensor.gain_matrix, "g_sens": np.array(sensor.g_sensitivity)}
 
