@@ -284,7 +284,7 @@ def run(scenario, *, runs, algorithm, output, workers=None, scheduler=None, seed
 def _execute(executor, campaign, store, runs, err_out, on_commit):
     """Run every run not yet finished; True if stopped by Ctrl-C before the end."""
     todo = iter([i for i in range(runs) if i not in store.finished])
-    bar = _progress(runs, len(store.finished), err_out)
+    bar = None
     inflight = {}
     with _Stop() as stop:
         try:
@@ -297,7 +297,8 @@ def _execute(executor, campaign, store, runs, err_out, on_commit):
                         return
                     inflight[executor.submit(i)] = i
 
-            fill()
+            fill()        # the workers start here: before the progress bar's thread exists
+            bar = _progress(runs, len(store.finished), err_out)
             while inflight:
                 if stop.requested:   # the queued runs are dropped, the started ones finish
                     for f in [f for f in inflight if executor.cancel(f)]:

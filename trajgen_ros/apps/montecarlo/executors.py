@@ -4,9 +4,10 @@ Where the runs execute: local worker processes, or a Dask distributed cluster.
 Both send the :class:`~.runs.Campaign` to each worker once and then only run indices, and both
 call the same :func:`~.runs.run_one`, so a run's numbers do not depend on the executor.
 
-- :class:`LocalExecutor`: ``concurrent.futures.ProcessPoolExecutor``; the campaign goes to each
-  worker process through the pool's initializer; the workers ignore SIGINT (the parent decides
-  what a Ctrl-C stops).
+- :class:`LocalExecutor`: ``concurrent.futures.ProcessPoolExecutor`` (the platform's start
+  method; the campaign starts every worker with its first runs, before it starts the progress
+  bar's thread); the campaign goes to each worker process through the pool's initializer; the
+  workers ignore SIGINT (the parent decides what a Ctrl-C stops).
 - :class:`DaskExecutor`: ``distributed.Client`` on a scheduler address; the campaign is
   scattered to every worker (``broadcast=True``) and each run is one task.  ``distributed`` is
   an optional extra (``pip install 'trajgen_ros[cluster]'``), imported only here.
