@@ -71,6 +71,16 @@ def _float(name):
     return _number(name, positive=False)
 
 
+def _integer(name):
+    """argparse type: an integer (its range is checked by the command, as an InputError)."""
+    def conv(text):
+        try:
+            return int(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"{name}: must be an integer, got {text!r}") from None
+    return conv
+
+
 def _seed(text):
     try:
         x = int(text)
@@ -167,6 +177,29 @@ def build_parser():
                     help="start once N subscriptions matched (default: the discovery window)")
     pl.add_argument("--discovery", type=_float("--discovery"), default=3.0,
                     help="discovery window [s] before playing (default 3)")
+
+    mc = sub.add_parser("montecarlo", help="N runs under the IMU error model through one INS: "
+                                           "per-run rows, mean / sigma envelopes, figures")
+    mc.add_argument("scenario", help="scenario YAML file or shipped scenario name")
+    mc.add_argument("--runs", type=_integer("--runs"), required=True, help="number of runs N > 0")
+    mc.add_argument("--algorithm", choices=tuple(ALGORITHMS), required=True)
+    mc.add_argument("--workers", type=_integer("--workers"), default=None,
+                    help="local worker processes (default: the number of CPUs)")
+    mc.add_argument("--scheduler", default=None,
+                    help="address of a Dask scheduler: run there instead (needs the 'cluster' "
+                         "extra)")
+    mc.add_argument("--seed", type=_seed, default=0,
+                    help="root seed; run i draws from SeedSequence(seed).spawn(N)[i]")
+    mc.add_argument("--errors", default=None,
+                    help="IMU error preset instead of the scenario's imu_errors")
+    mc.add_argument("--imu-rate", type=_positive_float("--imu-rate"), default=None,
+                    help="IMU rate [Hz] (default: the scenario's)")
+    mc.add_argument("--points", type=_integer("--points"), default=None,
+                    help="points of the decimated time grid (default 201)")
+    mc.add_argument("--resume", nargs="?", const=True, default=False, metavar="DIR",
+                    help="continue the stopped campaign in DIR (or in the -o folder)")
+    mc.add_argument("-o", "--output", default=None,
+                    help="campaign folder (new or empty; required unless --resume DIR)")
 
     d = sub.add_parser("demo", help="the live pipeline end to end on the default scenario")
     d.add_argument("--scenario", default="default")
@@ -296,6 +329,23 @@ def cmd_proof(args):
     return proof.run(args.output, quick=args.quick)
 
 
+def cmd_montecarlo(args):
+    from trajgen_ros.apps import montecarlo
+    output = args.output
+    if isinstance(args.resume, str):
+        if output is not None and output != args.resume:
+            raise InputError("--resume", f"names another folder than --output {output}",
+                             args.resume)
+        output = args.resume
+    if output is None:
+        raise InputError("--output", "is required (or --resume DIR)", None, show_value=False)
+    return montecarlo.run(args.scenario, runs=args.runs, algorithm=args.algorithm,
+                          output=output, workers=args.workers, scheduler=args.scheduler,
+                          seed=args.seed, resume=bool(args.resume), errors=args.errors,
+                          imu_rate_hz=args.imu_rate,
+                          points=montecarlo.DEFAULT_POINTS if args.points is None else args.points)
+
+
 def cmd_demo(args):
     from trajgen_ros.apps import demo
     return demo.run_demo(scenario=args.scenario, time_scale=args.time_scale, output=args.output)
@@ -334,8 +384,9 @@ def cmd_play(args):
     return player.main(play_arguments(args))
 
 
-COMMANDS = {"play": cmd_play, "generate": cmd_generate, "ins": cmd_ins, "compare": cmd_compare,
-            "reindex": cmd_reindex, "paper": cmd_paper, "proof": cmd_proof, "demo": cmd_demo}
+COMMANDS = {"generate": cmd_generate, "ins": cmd_ins, "compare": cmd_compare,
+            "reindex": cmd_reindex, "paper": cmd_paper, "proof": cmd_proof, "demo": cmd_demo,
+            "play": cmd_play, "montecarlo": cmd_montecarlo}
 
 
 #: (command, argument) -> (how its path is checked before the command runs, field name)
@@ -345,7 +396,8 @@ PATH_ARGS = {
     ("compare", "json_file"): ("new_file", "--json"),
     ("compare", "plot_dir"): ("out_dir", "--plot"), ("reindex", "bag"): ("bag", "BAG"),
     ("paper", "output"): ("out_dir", "--output"), ("proof", "output"): ("out_dir", "--output"),
-    ("demo", "output"): ("out_dir", "--output"),
+    ("demo", "output"): ("out_dir", "--output"), ("play", "bag"): ("bag", "BAG"),
+    ("montecarlo", "output"): ("out_dir", "--output"),
 }
 
 
