@@ -31,6 +31,8 @@ MAX_CELL = 2.0
 MAX_CELLS = 1_000_000
 #: Most Picard iterations (a run of hours converges in about ten).
 MAX_ITER = 60
+#: Cells solved together (bounds the working memory of a long piece).
+CHUNK_CELLS = 8192
 
 def _integral_weights(p):
     """``int_{-1}^{1} T_j ds``: ``2 / (1 - j^2)`` for even j, 0 for odd j."""
@@ -62,33 +64,47 @@ class PiecePosition:
 
     def __init__(self, piece, pos0):
         self.pos0 = np.asarray(pos0, dtype=float)
-        lat0, h0 = float(self.pos0[0]), float(self.pos0[2])
         T = float(piece.T)
         w = piece.bandwidth()
         half = 0.5 * MAX_CELL if w <= 0.0 else min(0.5 * MAX_CELL, CELL_WR / w)
         n_cells = min(MAX_CELLS, max(1, int(math.ceil(T / (2.0 * half)))))
         self.cell = T / n_cells
+        self.coef = np.empty((n_cells, POINTS, 3))
+        self.anchors = np.zeros((n_cells + 1, 3))
+        self.iterations = 0
+        # cells solved CHUNK_CELLS at a time, each run of cells from the end of the one
+        # before: the working arrays stay bounded however long the piece is
+        for first in range(0, n_cells, CHUNK_CELLS):
+            last = min(n_cells, first + CHUNK_CELLS)
+            self._solve(piece, first, last)
+
+    def _solve(self, piece, first, last):
+        """Picard iteration (module docstring) over cells ``first .. last - 1``."""
+        lat0, h0 = float(self.pos0[0]), float(self.pos0[2])
+        n = last - first
         rad = 0.5 * self.cell
         x = chebyshev.nodes(POINTS)
-        tau = ((np.arange(n_cells) + 0.5)[:, None] + 0.5 * x[None, :]) * self.cell
+        tau = ((np.arange(first, last) + 0.5)[:, None] + 0.5 * x[None, :]) * self.cell
         v, _ = piece.velocity(tau.ravel())
         # node i of a cell sits rad (1 + x_i) after its start, where the displacement is
         # that times the interpolant's mean over [-1, x_i]: the same matrix for every cell
         q = chebyshev.mean_matrix(np.full(POINTS, -1.0), x, POINTS) * (rad * (1.0 + x))
         w_int = rad * _integral_weights(POINTS)
-        d = np.zeros((n_cells, POINTS, 3))
-        self.iterations = 0
-        for self.iterations in range(1, MAX_ITER + 1):
-            g = geo_rate(lat0, h0, d.reshape(-1, 3), v).reshape(n_cells, POINTS, 3)
+        start = self.anchors[first]
+        d = np.broadcast_to(start, (n, POINTS, 3)).copy()
+        for it in range(1, MAX_ITER + 1):
+            g = geo_rate(lat0, h0, d.reshape(-1, 3), v).reshape(n, POINTS, 3)
             coef = chebyshev.fit(g, POINTS)
-            anchors = np.vstack([np.zeros(3), np.cumsum(np.einsum("j,njw->nw", w_int, coef),
-                                                        axis=0)])
+            anchors = np.vstack([start, start + np.cumsum(np.einsum("j,njw->nw", w_int, coef),
+                                                          axis=0)])
             d_new = anchors[:-1, None, :] + np.einsum("ji,njw->niw", q, coef)
             moved = np.abs(d_new - d).max(axis=(0, 1))
             d = d_new
             if np.all(moved <= 2.0 * np.finfo(float).eps * np.abs(d).max(axis=(0, 1))):
                 break
-        self.coef, self.anchors = coef, anchors
+        self.iterations = max(self.iterations, it)
+        self.coef[first:last] = coef
+        self.anchors[first:last + 1] = anchors
 
     def sol(self, tau):
         """Position at ``tau`` (scalar -> (3,), (N,) -> (3, N)), like a dense ODE output."""
