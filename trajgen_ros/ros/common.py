@@ -300,6 +300,29 @@ class TrajgenNode(Node):
     def setup(self):
         """Create publishers / subscriptions / timers from ``self.p``."""
 
+    #: Longest wall time [s] :meth:`settle` may take after a stop signal (0: none).
+    SETTLE_S = 0.0
+
+    def settle(self, spin_once):
+        """
+        After SIGINT / SIGTERM, before :meth:`finish`: take what is already waiting for this
+        node (``spin_once(timeout)`` runs one callback) until :meth:`busy` says nothing came
+        for a quiet spell, or :attr:`SETTLE_S` passed.  No-op unless ``SETTLE_S`` is set.
+        """
+        if self.SETTLE_S <= 0.0:
+            return
+        end = time.monotonic() + self.SETTLE_S
+        quiet_since, last = time.monotonic(), self.busy()
+        while time.monotonic() < end and time.monotonic() - quiet_since < 0.2:
+            spin_once(0.02)
+            now = self.busy()
+            if now != last:
+                quiet_since, last = time.monotonic(), now
+
+    def busy(self):
+        """A value that changes whenever the node handled a message (:meth:`settle`)."""
+        return 0
+
     def finish(self):
         """Release resources (idempotent); called before the node is destroyed."""
         self._finished = True
@@ -427,6 +450,7 @@ def run_node(node_class, args=None, *, name=None, description=""):
         if stop:
             node.get_logger().info(f"{signal.Signals(stop[0]).name} received; stopping")
             node.stopped = True
+            node.settle(lambda timeout: executor.spin_once(timeout_sec=timeout))
         node.finish()
         code = node.exit_code
     except InputError as err:

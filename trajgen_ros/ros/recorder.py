@@ -15,7 +15,8 @@ in the recorder, however far its Python callback falls behind (the generator's
 
 The end
 -------
-SIGINT and SIGTERM close the bag with every message received so far.  With
+SIGINT and SIGTERM close the bag with every message received so far (the messages already
+delivered to the recorder when the signal comes are taken first, for up to ``SETTLE_S``).  With
 ``stop_when_publishers_gone`` (default true) the recorder also ends by itself once every
 publisher of its topics has left the graph (the generator exiting at the scenario's end,
 the ins node after it) and no message arrived for ``end_quiet_s``; it then closes the bag
@@ -213,6 +214,13 @@ class RecorderNode(TrajgenNode):
         if not self.done and self.watch.ended():
             self.get_logger().info("every publisher has left; closing the bag")
             self.done = True
+
+    #: After a stop signal, messages already delivered to the recorder are still taken and
+    #: written, for up to this long [s] (a publisher at time_scale 0 keeps sending).
+    SETTLE_S = 3.0
+
+    def busy(self):
+        return sum(getattr(self, "received", {}).values())
 
     def finish(self):
         """Close the bag (idempotent) and log what it holds."""
