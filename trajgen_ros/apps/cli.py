@@ -12,7 +12,6 @@ import math
 import re
 import sys
 import time
-from fractions import Fraction
 
 from trajgen_ros.core.imu import INVERSIONS
 from trajgen_ros.core.strapdown import ALGORITHMS
@@ -185,53 +184,16 @@ def _describe(model):
 # ----------------------------------------------------------------------------- ins
 
 def cmd_ins(args):
-    from trajgen_ros.core import strapdown
-    from trajgen_ros.io import bag, messages
+    from trajgen_ros.apps.ins import ins_bag
 
-    imu_dt = 1.0 / args.imu_rate if args.imu_rate else None
-    contents = bag.read_bag(args.input, require=("truth", "imu"), field="IN_BAG", imu_dt=imu_dt)
-    bag.check_output_path(args.output, "--output")
-    meta = contents.metadata or {}
-    notes = list(contents.notes)
-    model = {}
-    for key, option, default, flag in (("gravity_model", args.gravity_model, "wgs84",
-                                        "--gravity-model"),
-                                       ("earth_rate", args.earth_rate, True, "--earth-rate")):
-        if option is not None:
-            model[key] = option
-            if key in meta and meta[key] != option:
-                notes.append(f"{key} {option} as given, not the metadata's {meta[key]}")
-        elif key in meta:
-            model[key] = meta[key]
-        else:
-            model[key] = default
-            notes.append(f"{key} {default} assumed (the bag does not say; {flag} sets it)")
-    for note in notes:
-        print(f"note       {note}")
-    if args.source == "imu" and "/imu/data_raw" not in contents.topics:
-        raise InputError("--input", "imu needs the topic /imu/data_raw, which the bag lacks", "imu")
-    if args.source == "increments" and contents.imu_source != "increments":
-        raise InputError("--input", "increments needs /imu/delta_theta and /imu/delta_velocity, "
-                         "which the bag lacks (it has /imu/data_raw: use --input imu)",
-                         "increments")
-    imu = contents.imu if args.source == "increments" or contents.imu_source == "data_raw" \
-        else bag.read_bag(args.input, field="IN_BAG", prefer_data_raw=True, imu_dt=imu_dt).imu
-    res = strapdown.run_ins(imu, initial=contents.truth, algorithm=args.algorithm,
-                            gravity_model=model["gravity_model"],
-                            earth_rate=bool(model["earth_rate"]),
-                            second_order_rotation=args.second_order_rotation, gaps=args.gaps,
-                            max_gap_s=args.max_gap_s)
-    start = Fraction(contents.start_time_ns, 10 ** 9)   # exact: a float loses ~100 ns at epoch scale
-    raw = bag.read_raw(args.input, field="IN_BAG")
-    keep = [enc for topic, enc in raw.items() if not topic.startswith("/ins/")]
-    topics = keep + messages.encode_ins(res.states, contents.origin, start_time=start,
-                                        frames=contents.frames)
-    bag.write_bag(args.output, topics, storage=args.storage, field="--output")
-    report = getattr(res, "report", None)
-    print(f"ins        {args.algorithm}: {len(res.states)} updates from {len(imu)} increments "
+    res = ins_bag(args.input, args.output, algorithm=args.algorithm, source=args.source,
+                  gravity_model=args.gravity_model, earth_rate=args.earth_rate,
+                  second_order_rotation=args.second_order_rotation, gaps=args.gaps,
+                  max_gap_s=args.max_gap_s,
+                  imu_dt=1.0 / args.imu_rate if args.imu_rate else None, storage=args.storage)
+    print(f"ins        {args.algorithm}: {res.states} updates from {res.increments} increments "
           f"({args.source})")
-    notes = report.messages() if hasattr(report, "messages") else ((str(report),) if report else ())
-    for note in notes:
+    for note in res.report.messages():
         print(f"note       {note}")
     print(f"bag        {args.output}")
     return 0

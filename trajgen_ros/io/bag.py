@@ -190,6 +190,165 @@ def read_raw(path, *, topics=None, field="bag"):
     return result
 
 
+#: Messages read per window by :class:`BagStream` (a few thousand per topic).
+WINDOW_MESSAGES = 16384
+
+
+class BagStream:
+    """
+    A bag read in time windows, with bounded memory: :meth:`windows` yields its messages in
+    the order :func:`read_raw` gives them -- by bag timestamp, ties in the order of the
+    topics and then of each topic's messages -- a window at a time.
+
+    A bag cut short is read as far as it is complete, as :func:`read_raw` does (one warning
+    logged, :attr:`recovery` says what was skipped).
+
+    Parameters
+    ----------
+    path : str or Path
+        A rosbag2 folder (or a single .mcap / .db3 file).
+    field : str
+        Field name for errors.
+
+    Attributes
+    ----------
+    topics : dict topic -> msgtype
+        Absolute names, in the order of the bag's connections.
+    counts : dict topic -> int or None
+        Message counts from the bag's index (None for a bag cut short: unknown before reading).
+    recovery : Recovery or None
+    late : int
+        Messages that came after a window with a later timestamp had been handed out (a split
+        bag whose files overlap in time, a recovered file written out of order); they are in
+        the next window, so their order differs from :func:`read_raw`'s.
+
+    Use as a context manager, or call :meth:`close`.
+    """
+
+    def __init__(self, path, *, field="bag"):
+        self.field = field
+        self.path, self._reader = _open_reader(path, field)
+        self._bag = None
+        self.recovery = None
+        self.late = 0
+        self.topics, self.counts, self._conns = {}, {}, {}
+        try:
+            if self._reader is None:
+                self._bag = _recover(self.path, field=field)
+                self.recovery = self._bag.recovery
+                LOG.warning("%s: %s is not a complete bag (`trajgen reindex` rebuilds it): %s",
+                            field, self.path, self.recovery.describe())
+                items = [(t.topic, t.msgtype, t, None) for t in self._bag.topics.values()]
+            else:
+                items = [(c.topic, c.msgtype, c, c.msgcount) for c in self._reader.connections]
+            for topic, msgtype, conn, count in items:
+                name = _abs(topic)
+                if name in self.topics and self.topics[name] != msgtype:
+                    raise InputError(name, "recorded with two message types",
+                                     f"{self.topics[name]}, {msgtype}")
+                self.topics.setdefault(name, msgtype)
+                self._conns.setdefault(name, []).append(conn)
+                if count is None or self.counts.get(name, 0) is None:
+                    self.counts[name] = None
+                else:
+                    self.counts[name] = self.counts.get(name, 0) + count
+        except BaseException:
+            self.close()
+            raise
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        self.close()
+
+    def close(self):
+        """Release the files (idempotent)."""
+        reader, self._reader = self._reader, None
+        bag, self._bag = self._bag, None
+        if reader is not None:
+            with suppress(*READ_ERRORS):
+                reader.close()
+        if bag is not None:
+            bag.close()
+
+    def _messages(self, names):
+        """(topic, bag timestamp, bytes) of ``names`` in storage order."""
+        try:
+            if self._bag is not None:
+                for t, ts, data in self._bag.messages():
+                    name = _abs(t.topic)
+                    if name in names:
+                        yield name, ts, data
+            else:
+                conns = [c for n in names for c in self._conns.get(n, ())]
+                if conns:
+                    for c, ts, data in self._reader.messages(connections=conns):
+                        yield _abs(c.topic), ts, bytes(data)
+        except InputError:
+            raise
+        except READ_ERRORS as err:
+            raise InputError(self.field, f"corrupt bag ({_one_line(err)})",
+                             str(self.path)) from None
+
+    def first(self, topics):
+        """
+        The first message (in :func:`read_raw`'s order) of each of ``topics`` that has one.
+
+        Returns
+        -------
+        dict topic -> bytes
+        """
+        names = [n for n in (_abs(t) for t in topics) if n in self.topics]
+        out = {}
+        if self._bag is None:
+            for name in names:                  # the index finds each topic's first message
+                for _, _, data in self._messages({name}):
+                    out[name] = data
+                    break
+            return out
+        best = {}                               # a recovered file: its order is the file's
+        for name, ts, data in self._messages(set(names)):
+            if name not in best or ts < best[name][0]:
+                best[name] = (ts, data)
+        return {n: d for n, (_, d) in best.items()}
+
+    def windows(self, topics=None, *, size=WINDOW_MESSAGES):
+        """
+        The messages of ``topics`` (default all) in windows of about ``size`` messages.
+
+        Each window holds every message whose timestamp is before the first timestamp of
+        the next window (so equal timestamps never straddle two windows), sorted as
+        :func:`read_raw` sorts them.
+
+        Yields
+        ------
+        list of (topic, timestamp_ns, bytes)
+        """
+        names = set(self.topics) if topics is None else {_abs(t) for t in topics}
+        rank = {n: i for i, n in enumerate(self.topics)}
+        buf = []
+        cut = None                               # timestamps before it were handed out
+
+        def sort(items):
+            items.sort(key=lambda x: (x[1], rank[x[0]]))     # stable: each topic's own order
+            return items
+
+        for item in self._messages(names):
+            if cut is not None and item[1] < cut:
+                self.late += 1
+            buf.append(item)
+            if len(buf) >= size:
+                newest = max(buf[-1][1], cut if cut is not None else buf[-1][1])
+                out = [x for x in buf if x[1] < newest]
+                if out:
+                    buf = [x for x in buf if x[1] >= newest]
+                    cut = newest
+                    yield sort(out)
+        if buf:
+            yield sort(buf)
+
+
 @dataclass(frozen=True)
 class BagContents:
     """

@@ -27,7 +27,7 @@ __all__ = ["decode_stream", "pair_by_stamp", "canonical_cdr", "decode_string", "
 
 # --- decoders --------------------------------------------------------------------
 
-def _records(msgtype, blobs, topic):
+def _records(msgtype, blobs, topic, first=0):
     """
     Decode the messages of one topic into records (one group per distinct layout).
 
@@ -40,22 +40,22 @@ def _records(msgtype, blobs, topic):
         by_size.setdefault(len(b), []).append(i)
     groups = []
     for idx in by_size.values():
-        first = blobs[idx[0]]
         try:
-            layout = _LAYOUTS[msgtype](Layout(first))
+            layout = _LAYOUTS[msgtype](Layout(blobs[idx[0]]))
             strings = [s.decode("utf-8", errors="replace") for _, s in layout.strings]
             rec = layout.view([blobs[i] for i in idx])
         except CdrLayoutError as err:
-            raise InputError(topic, f"message {idx[0]} is not a valid {msgtype} ({err})",
+            raise InputError(topic, f"message {first + idx[0]} is not a valid {msgtype} ({err})",
                              show_value=False) from None
         groups.append((np.asarray(idx), rec, strings))
     return groups
 
 
-def _gather(msgtype, blobs, topic, fields):
-    """Field arrays of all messages of a topic, in message order, plus the first's strings."""
+def _gather(msgtype, blobs, topic, fields, first=0):
+    """Field arrays of all messages of a topic, in message order, plus the first's strings
+    (``first``: the index of ``blobs[0]`` in its topic, for the errors)."""
     n = len(blobs)
-    groups = _records(msgtype, blobs, topic)
+    groups = _records(msgtype, blobs, topic, first)
     out = {}
     for f in fields + ["stamp"]:
         proto = _join_stamp(groups[0][1]) if f == "stamp" else groups[0][1][f]
@@ -63,8 +63,7 @@ def _gather(msgtype, blobs, topic, fields):
         for idx, rec, _ in groups:
             arr[idx] = _join_stamp(rec) if f == "stamp" else rec[f]
         out[f] = arr
-    first = min(groups, key=lambda g: g[0][0])[2]
-    return out, first
+    return out, min(groups, key=lambda g: g[0][0])[2]
 
 
 def canonical_cdr(msgtype, blob):
@@ -128,7 +127,7 @@ def metadata_origin(info):
     return Origin(float(o["lat_rad"]), float(o["lon_rad"]), float(o["h_m"]))
 
 
-def _check_values(out, topic, fields, bounds=None):
+def _check_values(out, topic, fields, bounds=None, first=0):
     """
     InputError ``<topic>.<field>[<index>]`` for the first message whose ``field`` is not
     finite (or outside ``bounds[field] = (lo, hi)``): a NaN would otherwise run through the
@@ -144,10 +143,10 @@ def _check_values(out, topic, fields, bounds=None):
             what = f"is outside [{lo:g}, {hi:g}]"
         if bad.any():
             k = int(np.argwhere(bad)[0][0])
-            raise InputError(f"{topic}.{f}[{k}]", what, a[k].tolist())
+            raise InputError(f"{topic}.{f}[{first + k}]", what, a[k].tolist())
 
 
-def decode_odometry(blobs, *, topic=TOPIC_TRUTH_ODOM):
+def decode_odometry(blobs, *, topic=TOPIC_TRUTH_ODOM, first=0):
     """
     Raw fields of nav_msgs/Odometry messages.
 
@@ -160,13 +159,13 @@ def decode_odometry(blobs, *, topic=TOPIC_TRUTH_ODOM):
     """
     out, strings = _gather(ODOMETRY, blobs, topic, ["position", "orientation", "linear",
                                                     "angular", "pose_covariance",
-                                                    "twist_covariance"])
+                                                    "twist_covariance"], first)
     out["frame_id"], out["child_frame_id"] = strings
-    _check_values(out, topic, ["position", "orientation", "linear", "angular"])
+    _check_values(out, topic, ["position", "orientation", "linear", "angular"], first=first)
     return out
 
 
-def decode_navsatfix(blobs, *, topic=TOPIC_TRUTH_FIX):
+def decode_navsatfix(blobs, *, topic=TOPIC_TRUTH_FIX, first=0):
     """
     Raw fields of sensor_msgs/NavSatFix messages: ``stamp``, ``latitude``, ``longitude`` [deg],
     ``altitude`` [m], ``position_covariance`` (N, 9), ``position_covariance_type``, ``status``,
@@ -174,29 +173,30 @@ def decode_navsatfix(blobs, *, topic=TOPIC_TRUTH_FIX):
     """
     out, strings = _gather(NAVSATFIX, blobs, topic, ["latitude", "longitude", "altitude",
                                                      "position_covariance",
-                                                     "position_covariance_type", "status"])
+                                                     "position_covariance_type", "status"],
+                           first)
     out["frame_id"] = strings[0]
     _check_values(out, topic, ["latitude", "longitude", "altitude"],
-                  {"latitude": (-90.0, 90.0), "longitude": (-180.0, 180.0)})
+                  {"latitude": (-90.0, 90.0), "longitude": (-180.0, 180.0)}, first)
     return out
 
 
-def decode_imu(blobs, *, topic=TOPIC_IMU):
+def decode_imu(blobs, *, topic=TOPIC_IMU, first=0):
     """Raw fields of sensor_msgs/Imu messages (``stamp`` plus every numeric field)."""
     out, strings = _gather(IMU, blobs, topic, ["orientation", "orientation_covariance",
                                                "angular_velocity", "angular_velocity_covariance",
                                                "linear_acceleration",
-                                               "linear_acceleration_covariance"])
+                                               "linear_acceleration_covariance"], first)
     out["frame_id"] = strings[0]
-    _check_values(out, topic, ["angular_velocity", "linear_acceleration"])
+    _check_values(out, topic, ["angular_velocity", "linear_acceleration"], first=first)
     return out
 
 
-def decode_vector3stamped(blobs, *, topic=TOPIC_DTHETA):
+def decode_vector3stamped(blobs, *, topic=TOPIC_DTHETA, first=0):
     """``stamp`` (N,) int64 [ns], ``vector`` (N, 3), ``frame_id`` of Vector3Stamped messages."""
-    out, strings = _gather(VECTOR3STAMPED, blobs, topic, ["vector"])
+    out, strings = _gather(VECTOR3STAMPED, blobs, topic, ["vector"], first)
     out["frame_id"] = strings[0]
-    _check_values(out, topic, ["vector"])
+    _check_values(out, topic, ["vector"], first=first)
     return out
 
 

@@ -1,0 +1,327 @@
+"""
+The INS input stream: IMU messages in arbitrary batches -> ordered, paired increments.
+
+One code path for the offline ``trajgen ins`` (a bag read in windows) and the live ``ins`` node
+(whatever arrived since the last timer tick): both hand their decoded batches to
+:class:`ImuInput`, take the paired increments from it, pick the initial epoch with
+:func:`initial_epoch` and the IMU period with :func:`imu_period_ns`, and integrate with
+:class:`trajgen_ros.core.strapdown.StrapdownIns` -- which stays the only classifier of the
+stamp spacing (regular, gap, irregular, long gap; :meth:`StrapdownIns.screen`).
+
+Nothing here logs: every irregularity is returned as a :class:`StreamEvent`, and the caller
+says it (the node logs the first of each kind, the CLI prints a note per topic).
+
+Stamps are integer nanoseconds (ROS time) throughout, ``int64`` arrays of shape (N,).
+"""
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from .validation import InputError
+
+__all__ = ["EVENT_KINDS", "PERIOD_SPACINGS", "StreamEvent", "StampPairer", "ImuInput", "imu_period_ns",
+           "initial_epoch", "unpaired_notes"]
+
+#: What a :class:`StreamEvent` can say.
+EVENT_KINDS = ("duplicate", "out_of_order", "unpaired", "before_initial")
+
+#: Stamp spacings the period estimator looks at (the first ones of the stream).
+PERIOD_SPACINGS = 1000
+
+
+@dataclass(frozen=True)
+class StreamEvent:
+    """
+    Something the input stream dropped, and why.
+
+    Attributes
+    ----------
+    kind : str
+        One of :data:`EVENT_KINDS`: ``duplicate`` (a stamp equal to the newest of its topic),
+        ``out_of_order`` (an earlier one), ``unpaired`` (a Δθ or Δv whose partner of the same
+        stamp can no longer come), ``before_initial`` (paired increments that end at or before
+        the initial epoch).
+    n : int
+        How many messages (increments) this event covers (>= 1).
+    stamp_ns : int
+        The first stamp concerned [ns].
+    topic : str
+        The input key (``dtheta``, ``dv``, ``imu``) or topic name the caller gave.
+    """
+
+    kind: str
+    n: int
+    stamp_ns: int
+    topic: str = ""
+
+
+def _as_stamps(stamps, field):
+    s = np.asarray(stamps)
+    if s.ndim != 1 or (s.size and s.dtype.kind not in "iu"):
+        raise InputError(field, "stamps must be integer nanoseconds of shape (N,)",
+                         getattr(s, "shape", None))
+    return s.astype(np.int64, copy=False)
+
+
+class StampPairer:
+    """
+    Messages of one or two topics in arbitrary batches -> rows paired by stamp, in stamp
+    order; duplicate and out-of-order stamps of a topic, and rows whose partner can no longer
+    arrive, dropped with an event.
+
+    Parameters
+    ----------
+    keys : tuple of one or two str
+        The topics' keys (one key: the ordering filter alone).
+    widths : tuple of int
+        Columns of each key's values.
+    topics : mapping key -> str, optional
+        Names put in the events' ``topic`` (default: the keys).
+
+    Notes
+    -----
+    A stamp of one topic that is older than the newest stamp of the other topic and has no
+    partner is unpaired for good: a partner could only come out of order, and would be dropped.
+    So what is held back (:attr:`held`) is bounded by the skew between the two topics, and
+    :meth:`take` returns rows in increasing stamp order, across calls.
+    """
+
+    def __init__(self, keys, widths, topics=None):
+        self.keys = tuple(keys)
+        self.topics = {k: (topics or {}).get(k, k) for k in self.keys}
+        self.last = {k: None for k in self.keys}
+        self._pend = {k: (np.empty(0, np.int64), np.empty((0, w)))
+                      for k, w in zip(self.keys, widths)}
+        self._ready = []
+        #: Totals of the events so far: (kind, key) -> count.
+        self.counts = {}
+
+    def _event(self, events, kind, key, stamps):
+        if len(stamps):
+            self.counts[(kind, key)] = self.counts.get((kind, key), 0) + len(stamps)
+            events.append(StreamEvent(kind, int(len(stamps)), int(stamps[0]),
+                                      self.topics[key]))
+
+    def add(self, key, stamps, values):
+        """
+        One decoded batch of one topic, in arrival order.
+
+        Parameters
+        ----------
+        key : str
+            One of ``keys``.
+        stamps : array_like of int, shape (N,)
+            Header stamps [ns].
+        values : array_like, shape (N, width)
+
+        Returns
+        -------
+        list of StreamEvent
+            Duplicates, out-of-order stamps and unpaired rows found by this batch.
+        """
+        if key not in self.keys:
+            raise InputError("key", f"must be one of {', '.join(self.keys)}", key)
+        s = _as_stamps(stamps, f"{self.topics[key]}.stamp")
+        v = np.asarray(values, dtype=float)
+        if v.shape != (len(s), self._pend[key][1].shape[1]):
+            raise InputError(f"{self.topics[key]}.values", "must have one row per stamp",
+                             v.shape)
+        events = []
+        if len(s):
+            last = self.last[key]
+            prior = np.maximum.accumulate(np.concatenate([[np.iinfo(np.int64).min if last is
+                                                           None else last], s]))[:-1]
+            keep = s > prior
+            self._event(events, "duplicate", key, s[s == prior])
+            self._event(events, "out_of_order", key, s[s < prior])
+            s, v = s[keep], v[keep]
+            if len(s):
+                self.last[key] = int(s[-1])
+                ps, pv = self._pend[key]
+                self._pend[key] = (np.concatenate([ps, s]), np.concatenate([pv, v]))
+        if len(self.keys) == 1:
+            ps, pv = self._pend[key]
+            if len(ps):
+                self._ready.append((ps, pv))
+                self._pend[key] = (ps[:0], pv[:0])
+            return events
+        ka, kb = self.keys
+        (sa, va), (sb, vb) = self._pend[ka], self._pend[kb]
+        common, ia, ib = np.intersect1d(sa, sb, assume_unique=True, return_indices=True)
+        if len(common):
+            self._ready.append((common, va[ia], vb[ib]))
+        for k, (ps, pv), used, other in ((ka, (sa, va), ia, kb), (kb, (sb, vb), ib, ka)):
+            rest = np.ones(len(ps), dtype=bool)
+            rest[used] = False
+            newest = self.last[other]
+            stale = rest & (ps < newest) if newest is not None else np.zeros_like(rest)
+            self._event(events, "unpaired", k, ps[stale])
+            held = rest & ~stale
+            self._pend[k] = (ps[held], pv[held])
+        return events
+
+    def take(self):
+        """
+        The rows paired since the last call.
+
+        Returns
+        -------
+        stamps : int64 ndarray (K,)
+            Increasing [ns].
+        *values : ndarray (K, width)
+            Each key's values at those stamps, in the order of ``keys``.
+        """
+        parts, self._ready = self._ready, []
+        if not parts:
+            return (np.empty(0, np.int64),) + tuple(np.empty((0, p[1].shape[1]))
+                                                    for p in self._pend.values())
+        if len(parts) == 1:
+            return parts[0]
+        return tuple(np.concatenate(x) for x in zip(*parts))
+
+    @property
+    def held(self):
+        """Smallest stamp held back waiting for its partner [ns], or None."""
+        firsts = [int(p[0][0]) for p in self._pend.values() if len(p[0])]
+        return min(firsts) if firsts else None
+
+    def close(self):
+        """
+        End of the stream: what still waits for a partner is unpaired (two keys).
+
+        Returns
+        -------
+        list of StreamEvent
+        """
+        events = []
+        if len(self.keys) == 2:
+            for k in self.keys:
+                ps, pv = self._pend[k]
+                self._event(events, "unpaired", k, ps)
+                self._pend[k] = (ps[:0], pv[:0])
+        return events
+
+
+class ImuInput(StampPairer):
+    """
+    The IMU side of the INS input: Δθ and Δv paired by stamp, or ``imu/data_raw`` rates.
+
+    Parameters (keyword-only)
+    -------------------------
+    source : {"increments", "imu"}
+        ``increments``: batches come as ``add("dtheta", stamps, (N, 3) rad)`` and
+        ``add("dv", stamps, (N, 3) m/s)``, and :meth:`take` returns ``(stamps, dtheta, dv)``;
+        ``imu``: as ``add("imu", stamps, values)`` with ``values`` (N, 6) angular velocity
+        [rad/s] then linear acceleration [m/s^2], and :meth:`take` returns
+        ``(stamps, rates (K, 6))`` (the caller multiplies by the nominal period).
+    topics : mapping key -> str, optional
+        Names put in the events' ``topic``.
+    """
+
+    def __init__(self, *, source="increments", topics=None):
+        if source not in ("increments", "imu"):
+            raise InputError("source", "must be increments or imu", source)
+        self.source = source
+        if source == "increments":
+            super().__init__(("dtheta", "dv"), (3, 3), topics)
+        else:
+            super().__init__(("imu",), (6,), topics)
+
+
+def unpaired_notes(counts, names):
+    """
+    One line per topic that had unpaired increments (what ``trajgen ins`` prints).
+
+    Parameters
+    ----------
+    counts : dict
+        :attr:`ImuInput.counts`.
+    names : mapping key -> (topic, partner topic)
+
+    Returns
+    -------
+    list of str
+    """
+    out = []
+    for key, (topic, other) in names.items():
+        n = counts.get(("unpaired", key), 0)
+        if n:
+            out.append(f"{topic}: {n} message(s) without a {other} message of the same stamp; "
+                       "skipped")
+    return out
+
+
+def imu_period_ns(stamps):
+    """
+    The nominal IMU period [ns] from stamps, when nothing (metadata, a parameter) says it.
+
+    The median of the first :data:`PERIOD_SPACINGS` spacings of increasing stamps.  The
+    median, not the minimum: a missing message makes a spacing of two or more periods and a
+    jittered stamp one a little shorter or longer, and the median ignores both as long as
+    they are fewer than half -- the minimum takes the shortest jittered spacing, and with it
+    every regular spacing looks irregular.  The first spacings only, so that the estimate
+    needs bounded memory and is the same offline (a bag read in windows) and live (what
+    arrived in the first second).
+
+    Parameters
+    ----------
+    stamps : array_like of int, shape (N,), N >= 2
+        Increasing stamps [ns].
+
+    Returns
+    -------
+    float
+        The period [ns].
+
+    Raises
+    ------
+    InputError
+        Fewer than two stamps.
+    """
+    s = _as_stamps(stamps, "stamps")
+    if len(s) < 2:
+        raise InputError("stamps", "cannot infer the IMU period from fewer than 2 messages",
+                         len(s))
+    return float(np.median(np.diff(s[:PERIOD_SPACINGS + 1])))
+
+
+def initial_epoch(truth_ns, imu_ns, dt_ns, tolerance):
+    """
+    The initial epoch: the first truth stamp that starts an IMU interval.
+
+    The interval of the increment stamped ``s`` is ``(s - dt, s]``.  The epoch is the first
+    truth stamp ``s0`` whose next increment (the first with a stamp after ``s0``) ends
+    ``dt`` later, within ``tolerance * dt``.  The increments up to ``s0`` come before it and
+    are not integrated.
+
+    Parameters
+    ----------
+    truth_ns : array_like of int, shape (M,)
+        Increasing stamps of the truth samples (odom and fix paired) [ns].
+    imu_ns : array_like of int, shape (K,)
+        Increasing stamps of the paired increments [ns].
+    dt_ns : float
+        IMU period [ns].
+    tolerance : float
+        Relative tolerance of the spacing (``core.strapdown.STAMP_TOLERANCE``).
+
+    Returns
+    -------
+    (i, j) or None
+        ``truth_ns[i]`` is the epoch and ``imu_ns[j]`` the first increment after it; None
+        while undecided (no truth stamp matched and the last truth stamp has no increment
+        after it yet, or nothing to look at).  ``j`` increments come before the epoch.
+    """
+    t = _as_stamps(truth_ns, "truth_ns")
+    s = _as_stamps(imu_ns, "imu_ns")
+    if not len(t) or not len(s):
+        return None
+    j = np.searchsorted(s, t, side="right")
+    has = j < len(s)
+    jj = np.minimum(j, len(s) - 1)
+    ok = has & (np.abs((s[jj] - t) / dt_ns - 1.0) <= tolerance)
+    if not ok.any():
+        return None
+    i = int(np.argmax(ok))
+    return i, int(j[i])
