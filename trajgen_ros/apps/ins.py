@@ -12,10 +12,9 @@ their order, then ``/ins/odom``, ``/ins/fix``), so it is the bag the whole-run p
 byte for byte, and the estimate is :func:`trajgen_ros.core.strapdown.run_ins`'s, bit for bit.
 """
 
-import math
 import shutil
 import sys
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from fractions import Fraction
 
 import numpy as np
@@ -24,116 +23,11 @@ from trajgen_ros.core import frames as frames_math
 from trajgen_ros.core.samples import NavStates
 from trajgen_ros.core.strapdown import MAX_GAP_S, STAMP_TOLERANCE, StrapdownIns
 from trajgen_ros.core.stream import (PERIOD_SPACINGS, ImuInput, StampPairer, imu_period_ns,
-                                     initial_epoch, unpaired_notes)
+                                     initial_epoch, order_notes, unpaired_notes)
 from trajgen_ros.core.validation import InputError
 from trajgen_ros.io import messages as m
-from trajgen_ros.io.bag import WINDOW_MESSAGES, BagStream, BagWriter, check_output_path
-
-#: The topics of each group a reader can need (as ``io.bag.read_bag``).
-GROUPS = {"truth": (m.TOPIC_TRUTH_ODOM, m.TOPIC_TRUTH_FIX),
-          "ins": (m.TOPIC_INS_ODOM, m.TOPIC_INS_FIX),
-          "imu": (m.TOPIC_DTHETA, m.TOPIC_DV)}
-#: The decoded topics (as ``io.bag.read_bag``): the first stamp of each is a time-zero candidate.
-DECODED = (m.TOPIC_TRUTH_ODOM, m.TOPIC_INS_ODOM, m.TOPIC_TRUTH_FIX, m.TOPIC_INS_FIX,
-           m.TOPIC_IMU, m.TOPIC_DTHETA, m.TOPIC_DV)
-_DECODERS = {m.TOPIC_TRUTH_ODOM: m.decode_odometry, m.TOPIC_INS_ODOM: m.decode_odometry,
-             m.TOPIC_TRUTH_FIX: m.decode_navsatfix, m.TOPIC_INS_FIX: m.decode_navsatfix,
-             m.TOPIC_IMU: m.decode_imu, m.TOPIC_DTHETA: m.decode_vector3stamped,
-             m.TOPIC_DV: m.decode_vector3stamped}
-
-
-@dataclass
-class BagSetup:
-    """
-    What a streamed reader knows before the first window (``io.bag.read_bag``'s rules).
-
-    Attributes
-    ----------
-    metadata : dict
-    origin : Origin or None
-    start_time_ns : int
-    frames : Frames
-    notes : list of str
-    firsts : dict topic -> decoded first message
-    """
-
-    metadata: dict
-    origin: object
-    start_time_ns: int
-    frames: m.Frames
-    notes: list = field(default_factory=list)
-    firsts: dict = field(default_factory=dict)
-
-
-def check_topics(stream, require, field_name):
-    """
-    The checks ``io.bag.read_bag`` makes before decoding: known topics have their type, the
-    required groups are there (``imu`` by the increments or ``/imu/data_raw``).
-    """
-    have = ", ".join(sorted(stream.topics)) or "none"
-    for topic, msgtype in stream.topics.items():
-        want = m.MSGTYPES.get(topic)
-        if want is not None and msgtype != want:
-            raise InputError(topic, f"has type {msgtype}, expected {want}", str(stream.path))
-    for group in sorted(require):
-        if group == "imu" and m.TOPIC_IMU in stream.topics:
-            continue
-        for topic in GROUPS[group]:
-            if topic not in stream.topics:
-                raise InputError(field_name, f"has no topic {topic} (needed for the {group}; "
-                                 f"it has: {have})", str(stream.path))
-
-
-def bag_setup(stream, require, field_name):
-    """
-    Metadata, origin, time zero and frames from the metadata message and the first message
-    of each decoded topic, as ``io.bag.read_bag`` takes them from the whole bag.
-    """
-    first = stream.first([m.TOPIC_METADATA] + list(DECODED))
-    info = m.decode_metadata(first[m.TOPIC_METADATA]) if m.TOPIC_METADATA in first else {}
-    firsts = {t: _DECODERS[t]([first[t]], topic=t) for t in DECODED if t in first}
-    for group in sorted(set(require) & {"truth", "ins"}):
-        for topic in GROUPS[group]:
-            if topic not in firsts:
-                raise InputError(field_name, f"topic {topic} has no messages", str(stream.path))
-    notes = []
-    if info:
-        origin = m.metadata_origin(info)
-        start_ns = int(info["start_time_ns"])
-    else:
-        origin = None
-        for group in ("truth", "ins"):
-            if all(t in firsts for t in GROUPS[group]):
-                odom, fix = (firsts[t] for t in GROUPS[group])
-                origin = frames_math.origin_from_fix(
-                    math.radians(fix["latitude"][0]), math.radians(fix["longitude"][0]),
-                    fix["altitude"][0], odom["position"][0])
-                break
-        stamps = [int(d["stamp"][0]) for d in firsts.values()]
-        start_ns = min(stamps) if stamps else 0
-        notes.append("no /trajgen/metadata: the origin is taken from the first truth fix and "
-                     "odom position, time zero from the first stamp")
-    fr = dict(info.get("frames", {})) if info else {}
-    for topic, key, sub in ((m.TOPIC_TRUTH_ODOM, "map", "frame_id"),
-                            (m.TOPIC_TRUTH_ODOM, "base", "child_frame_id"),
-                            (m.TOPIC_IMU, "imu", "frame_id"), (m.TOPIC_DTHETA, "imu", "frame_id")):
-        if key not in fr and topic in firsts:
-            fr[key] = firsts[topic][sub]
-    frames = m.Frames(**{k: fr[k] for k in ("map", "base", "imu") if fr.get(k)})
-    return BagSetup(info, origin, start_ns, frames, notes, firsts)
-
-
-class _Decoder:
-    """Decodes a window's messages of one topic, counting the topic's messages for errors."""
-
-    def __init__(self):
-        self.seen = {}
-
-    def __call__(self, topic, blobs):
-        k = self.seen.get(topic, 0)
-        self.seen[topic] = k + len(blobs)
-        return _DECODERS[topic](blobs, topic=topic, first=k)
-
+from trajgen_ros.io.bag import (WINDOW_MESSAGES, BagStream, BagWriter, WindowDecoder,
+                                check_output_path, stream_setup)
 
 def _by_topic(window):
     """topic -> (timestamps, datas) of a window, each topic in its own order."""
@@ -238,8 +132,7 @@ def ins_bag(input_bag, output_bag, *, algorithm, source="increments", gravity_mo
     """
     out = out or sys.stdout
     with BagStream(input_bag, field="IN_BAG") as stream:
-        check_topics(stream, ("truth", "imu"), "IN_BAG")
-        setup = bag_setup(stream, ("truth", "imu"), "IN_BAG")
+        setup, firsts = stream_setup(stream, ("truth", "imu"), "IN_BAG")
         check_output_path(output_bag, "--output")
         meta, notes = setup.metadata, list(setup.notes)
         dt = meta.get("imu_dt") if meta else None
@@ -264,7 +157,7 @@ def ins_bag(input_bag, output_bag, *, algorithm, source="increments", gravity_mo
                 notes.append(f"{key} {default} assumed (the bag does not say; {flag} sets it)")
         for note in notes:
             print(f"note       {note}", file=out)
-        have_inc = m.TOPIC_DTHETA in setup.firsts and m.TOPIC_DV in setup.firsts
+        have_inc = m.TOPIC_DTHETA in firsts and m.TOPIC_DV in firsts
         if source == "imu" and m.TOPIC_IMU not in stream.topics:
             raise InputError("--input", "imu needs the topic /imu/data_raw, which the bag lacks",
                              "imu")
@@ -332,7 +225,7 @@ class _Run:
         self.fed = 0            # increments given to the INS
         self.last_out = None    # stamp [ns] of the newest INS state written
         self.notes = []
-        self.decode = _Decoder()
+        self.decode = WindowDecoder()
 
     # -- input
 
@@ -460,11 +353,8 @@ class _Run:
         if self.imu.source == "increments":
             self.notes += unpaired_notes(self.imu.counts, {
                 "dtheta": (m.TOPIC_DTHETA, m.TOPIC_DV), "dv": (m.TOPIC_DV, m.TOPIC_DTHETA)})
-        for (kind, key), n in sorted(self.imu.counts.items()):
-            if kind in ("duplicate", "out_of_order"):
-                self.notes.append(f"{self.imu_topics[key]}: {n} message(s) with a "
-                                  f"{'repeated' if kind == 'duplicate' else 'earlier'} stamp; "
-                                  "dropped")
+        self.notes += order_notes(self.truth.counts, self.truth.topics)
+        self.notes += order_notes(self.imu.counts, self.imu.topics)
         if self.skipped:
             self.notes.append(f"{self.skipped} increment(s) before the first truth state that "
                               "starts an increment; not integrated")

@@ -11,6 +11,9 @@ Errors of an estimate against the truth, matched by time stamp, by axis and as n
   ellipsoid), and the norm.
 
 Each component is summarised by ``max`` (of the magnitude), ``rms`` and ``final`` (signed).
+The summary is accumulated (:class:`RunningStats`, :class:`ErrorAccumulator`) so that a run
+evaluated in windows (``trajgen compare`` on a long bag, :class:`StreamMatcher`) gives the
+numbers of the whole-run :func:`errors`, bit for bit, for any window size.
 """
 
 from dataclasses import dataclass
@@ -20,6 +23,7 @@ import numpy as np
 from . import MAT_RFU_FLU, earth
 from .rotation import (euler_from_mat_bn, quat_conj, quat_multiply, quat_to_mat, quat_to_rotvec,
                        rotation_angle_between)
+from .samples import NavStates
 from .validation import InputError
 
 #: Names of the components in :meth:`ErrorSeries.summary`, in array column order.
@@ -27,11 +31,68 @@ EULER_AXES = ("roll", "pitch", "yaw")
 ENU_AXES = ("east", "north", "up")
 
 
+#: Values per block of the sum of squares of :class:`RunningStats`.
+RMS_BLOCK = 1 << 16
+#: Most points :class:`ErrorAccumulator` keeps for the plots.
+PLOT_POINTS = 20000
+
+
+class RunningStats:
+    """
+    ``max |x|``, RMS and the final value of a series given in pieces of any size.
+
+    The sum of squares is taken over fixed blocks of :data:`RMS_BLOCK` consecutive values
+    (numpy's pairwise sum within a block), the block sums added in order: the result depends
+    on the values only, not on how they were split into pieces.  A series of at most
+    ``RMS_BLOCK`` values has the RMS ``sqrt(mean(x * x))`` of numpy, bit for bit.
+    """
+
+    def __init__(self):
+        self.n = 0
+        self.max = 0.0
+        self.final = None
+        self._sum = 0.0
+        self._part = []          # squares of the open block
+        self._part_n = 0
+
+    def add(self, x):
+        """Append the values ``x`` (array_like, shape (K,))."""
+        x = np.asarray(x, dtype=float).ravel()
+        if not len(x):
+            return
+        self.n += len(x)
+        self.max = float(np.max([self.max, np.max(np.abs(x))]))     # NaN propagates
+        self.final = float(x[-1])
+        sq = x * x
+        while len(sq):
+            take = min(RMS_BLOCK - self._part_n, len(sq))
+            self._part.append(sq[:take])
+            self._part_n += take
+            sq = sq[take:]
+            if self._part_n == RMS_BLOCK:
+                self._close_block()
+
+    def _close_block(self):
+        block = self._part[0] if len(self._part) == 1 else np.concatenate(self._part)
+        self._sum += float(np.add.reduce(block))
+        self._part, self._part_n = [], 0
+
+    def result(self):
+        """``{"max", "rms", "final"}`` (InputError if no value was added)."""
+        if not self.n:
+            raise InputError("series", "no values", 0)
+        total = self._sum
+        if self._part_n:
+            block = self._part[0] if len(self._part) == 1 else np.concatenate(self._part)
+            total += float(np.add.reduce(block))
+        return {"max": self.max, "rms": float(np.sqrt(total / self.n)), "final": self.final}
+
+
 def _stats(x):
-    """max |x|, RMS and the final value of a series."""
-    x = np.asarray(x, dtype=float)
-    return {"max": float(np.max(np.abs(x))), "rms": float(np.sqrt(np.mean(x * x))),
-            "final": float(x[-1])}
+    """max |x|, RMS and the final value of a series (:class:`RunningStats`)."""
+    acc = RunningStats()
+    acc.add(x)
+    return acc.result()
 
 
 @dataclass(frozen=True)
@@ -55,6 +116,25 @@ class ErrorSeries:
         """(N,) error rotation about Up (positive: counter-clockwise, like yaw)."""
         return self.attitude_axes_rad[:, 2]
 
+    def components(self):
+        """
+        The summarised series, by summary key: ``(group, name) -> (N,)`` array (group None
+        for the norms).
+        """
+        out = {(None, "attitude_error_rad"): self.attitude_rad,
+               (None, "velocity_error_mps"): np.linalg.norm(self.velocity_mps, axis=1),
+               (None, "position_error_m"): np.linalg.norm(self.position_m, axis=1)}
+        if self.euler_rad is not None:
+            out.update({("attitude_error_by_axis_rad", k): self.euler_rad[:, i]
+                        for i, k in enumerate(EULER_AXES)})
+        out[("attitude_error_by_axis_rad", "tilt")] = self.tilt_rad
+        out[("attitude_error_by_axis_rad", "heading")] = self.heading_rad
+        out.update({("velocity_error_enu_mps", k): self.velocity_mps[:, i]
+                    for i, k in enumerate(ENU_AXES)})
+        out.update({("position_error_enu_m", k): self.position_m[:, i]
+                    for i, k in enumerate(ENU_AXES)})
+        return out
+
     def summary(self):
         """
         The ``trajgen compare --json`` object.
@@ -64,22 +144,173 @@ class ErrorSeries:
         ``heading``; ``velocity_error_enu_mps`` and ``position_error_enu_m`` with ``east``,
         ``north``, ``up``; each a ``{"max", "rms", "final"}``; ``duration_s``, ``samples``.
         """
-        by_axis = {}
-        if self.euler_rad is not None:
-            by_axis.update({k: _stats(self.euler_rad[:, i]) for i, k in enumerate(EULER_AXES)})
-        by_axis.update(tilt=_stats(self.tilt_rad), heading=_stats(self.heading_rad))
-        return {
-            "attitude_error_rad": _stats(self.attitude_rad),
-            "velocity_error_mps": _stats(np.linalg.norm(self.velocity_mps, axis=1)),
-            "position_error_m": _stats(np.linalg.norm(self.position_m, axis=1)),
-            "attitude_error_by_axis_rad": by_axis,
-            "velocity_error_enu_mps": {k: _stats(self.velocity_mps[:, i])
-                                       for i, k in enumerate(ENU_AXES)},
-            "position_error_enu_m": {k: _stats(self.position_m[:, i])
-                                     for i, k in enumerate(ENU_AXES)},
-            "duration_s": float(self.t[-1] - self.t[0]),
-            "samples": int(len(self.t)),
-        }
+        acc = ErrorAccumulator(plot_points=0)
+        acc.add(self)
+        return acc.summary()
+
+
+_GROUPS = ("attitude_error_by_axis_rad", "velocity_error_enu_mps", "position_error_enu_m")
+
+
+class ErrorAccumulator:
+    """
+    The summary of an :class:`ErrorSeries` given in consecutive pieces, and a decimated copy
+    of it for the plots.
+
+    ``summary()`` is :meth:`ErrorSeries.summary` of the concatenated pieces, bit for bit, for
+    any split (:class:`RunningStats`).  The plot copy keeps every ``stride``-th sample
+    (counted from the first); ``stride`` doubles whenever more than ``plot_points`` samples
+    would be kept, so the copy has between ``plot_points / 2`` and ``plot_points`` samples
+    once the run is longer than that, and every sample before.
+
+    Parameters
+    ----------
+    plot_points : int
+        Most samples of the plot copy (0: keep none).
+    """
+
+    def __init__(self, plot_points=PLOT_POINTS):
+        self.plot_points = int(plot_points)
+        self.stats = None
+        self.samples = 0
+        self.t_first = None
+        self.t_last = None
+        self.stride = 1
+        self._kept = []           # (global indices, ErrorSeries) of the plot copy
+        self._kept_n = 0
+        self._euler = None
+
+    def add(self, err):
+        """Append the samples of ``err`` (an :class:`ErrorSeries`, after the previous ones)."""
+        n = len(err.t)
+        if not n:
+            return
+        comps = err.components()
+        if self.stats is None:
+            self.stats = {k: RunningStats() for k in comps}
+            self._euler = err.euler_rad is not None
+            self.t_first = err.t[0]
+        for k, x in comps.items():
+            self.stats[k].add(x)
+        self.t_last = err.t[-1]
+        if self.plot_points > 0:
+            idx = np.arange(self.samples, self.samples + n)
+            keep = idx % self.stride == 0
+            if keep.any():
+                self._kept.append((idx[keep], _take(err, keep)))
+                self._kept_n += int(keep.sum())
+            while self._kept_n > self.plot_points:
+                self.stride *= 2
+                self._kept = [(i[i % self.stride == 0], _take(e, i % self.stride == 0))
+                              for i, e in self._kept]
+                self._kept_n = sum(len(i) for i, _ in self._kept)
+        self.samples += n
+
+    def summary(self):
+        """The ``trajgen compare --json`` object (see :meth:`ErrorSeries.summary`)."""
+        if self.stats is None:
+            raise InputError("ins", "no estimate shares a time stamp with the truth", None,
+                             show_value=False)
+        out = {}
+        for (group, name), acc in self.stats.items():
+            if group is None:
+                out[name] = acc.result()
+        for group in _GROUPS:
+            out[group] = {name: acc.result() for (g, name), acc in self.stats.items()
+                          if g == group}
+        out["duration_s"] = float(self.t_last - self.t_first)
+        out["samples"] = int(self.samples)
+        return out
+
+    def series(self):
+        """The plot copy: an :class:`ErrorSeries` of every ``stride``-th sample."""
+        parts = [e for _, e in self._kept]
+        if not parts:
+            raise InputError("ins", "no estimate shares a time stamp with the truth", None,
+                             show_value=False)
+        cat = (lambda name: np.concatenate([getattr(e, name) for e in parts]))
+        return ErrorSeries(t=cat("t"), attitude_rad=cat("attitude_rad"),
+                           attitude_axes_rad=cat("attitude_axes_rad"),
+                           velocity_mps=cat("velocity_mps"), position_m=cat("position_m"),
+                           euler_rad=cat("euler_rad") if self._euler else None)
+
+
+def _take(err, mask):
+    return ErrorSeries(t=err.t[mask], attitude_rad=err.attitude_rad[mask],
+                       attitude_axes_rad=err.attitude_axes_rad[mask],
+                       velocity_mps=err.velocity_mps[mask], position_m=err.position_m[mask],
+                       euler_rad=None if err.euler_rad is None else err.euler_rad[mask])
+
+
+_NAV = ("t", "q_nb", "v_n", "lat", "lon", "h")
+
+
+def _cat_nav(parts):
+    return NavStates(**{f: np.concatenate([getattr(p, f) for p in parts]) for f in _NAV})
+
+
+def _slice_nav(nav, sl):
+    return NavStates(**{f: getattr(nav, f)[sl] for f in _NAV})
+
+
+class StreamMatcher:
+    """
+    :func:`errors` of an estimate against the truth, both given in pieces (each stream in
+    increasing time): the same matches as :func:`match_times` on the whole streams (the
+    nearest truth time, the later one on a tie, accepted within ``tol``), so the pieces of
+    :class:`ErrorSeries` it returns concatenate to the whole-run one.
+
+    Memory: the truth is kept from ``tol`` before the newest estimate time on (all of it
+    until the first estimate), the estimates until a later truth time has arrived.
+
+    Parameters
+    ----------
+    tol : float
+        Matching tolerance [s] (as :func:`match_times`).
+    """
+
+    def __init__(self, tol=1e-7):
+        self.tol = tol
+        self._truth = []
+        self._est = []
+
+    def add(self, *, estimate=None, truth=None):
+        """Give the next estimate and / or truth states (NavStates, increasing ``t``)."""
+        if truth is not None and len(truth):
+            self._truth.append(truth)
+        if estimate is not None and len(estimate):
+            self._est.append(estimate)
+
+    def errors(self, final=False):
+        """
+        The errors of the estimates whose match is decided (every one when ``final``).
+
+        Returns
+        -------
+        ErrorSeries or None
+            None when no estimate is decided or none of them matched.
+        """
+        if not self._est or not self._truth:
+            if final:
+                self._est = []
+            return None
+        truth = self._truth[0] if len(self._truth) == 1 else _cat_nav(self._truth)
+        est = self._est[0] if len(self._est) == 1 else _cat_nav(self._est)
+        n = len(est.t) if final else int(np.searchsorted(est.t, truth.t[-1], side="right"))
+        ready, rest = _slice_nav(est, slice(0, n)), _slice_nav(est, slice(n, None))
+        self._est = [rest] if len(rest.t) else []
+        if n:
+            keep = int(np.searchsorted(truth.t, ready.t[-1] - self.tol, side="left"))
+            truth_kept = _slice_nav(truth, slice(keep, None))
+        else:
+            truth_kept = truth
+        self._truth = [truth_kept] if len(truth_kept.t) else []
+        if not n:
+            return None
+        i, j = match_times(np.asarray(ready.t), np.asarray(truth.t), self.tol)
+        if not len(i):
+            return None
+        return _series(ready, truth, i, j)
 
 
 def euler_angles(q_nb):
@@ -120,6 +351,11 @@ def errors(estimate, truth):
     if len(i) == 0:
         raise InputError("ins", "no estimate shares a time stamp with the truth", None,
                          show_value=False)
+    return _series(estimate, truth, i, j)
+
+
+def _series(estimate, truth, i, j):
+    """The :class:`ErrorSeries` of the matched rows ``estimate[i]`` and ``truth[j]``."""
     qe, qt = estimate.q_nb[i], truth.q_nb[j]
     ang = rotation_angle_between(qe, qt)
     d = quat_multiply(qe, quat_conj(qt))       # q_est q_true^-1: error rotation in ENU

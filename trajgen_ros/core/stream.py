@@ -21,7 +21,7 @@ import numpy as np
 from .validation import InputError
 
 __all__ = ["EVENT_KINDS", "PERIOD_SPACINGS", "StreamEvent", "StampPairer", "ImuInput", "imu_period_ns",
-           "initial_epoch", "unpaired_notes"]
+           "initial_epoch", "order_notes", "unpaired_notes"]
 
 #: What a :class:`StreamEvent` can say.
 EVENT_KINDS = ("duplicate", "out_of_order", "unpaired", "before_initial")
@@ -249,6 +249,29 @@ def unpaired_notes(counts, names):
         if n:
             out.append(f"{topic}: {n} message(s) without a {other} message of the same stamp; "
                        "skipped")
+    return out
+
+
+def order_notes(counts, topics):
+    """
+    One line per topic and kind that had repeated or earlier stamps dropped.
+
+    Parameters
+    ----------
+    counts : dict
+        :attr:`StampPairer.counts`.
+    topics : mapping key -> topic name
+
+    Returns
+    -------
+    list of str
+    """
+    out = []
+    for (kind, key), n in counts.items():
+        if kind in ("duplicate", "out_of_order"):
+            what = "a repeated" if kind == "duplicate" else "an earlier"
+            out.append(f"{topics[key]}: {n} message(s) with {what} stamp than the one before; "
+                       "dropped")
     return out
 
 

@@ -411,6 +411,126 @@ _DECODERS = {
 }
 
 
+def check_topics(topics, require, field, path):
+    """
+    The checks made before decoding: each of the package's topics has its type, the
+    ``require``-d groups are there (``imu``: the two increment topics or ``/imu/data_raw``).
+
+    Parameters
+    ----------
+    topics : mapping topic -> msgtype
+    require : iterable of {"truth", "ins", "imu"}
+    field : str
+    path : Path
+        For the errors.
+    """
+    have = ", ".join(sorted(topics)) or "none"
+    for topic, msgtype in topics.items():
+        want = m.MSGTYPES.get(topic)
+        if want is not None and msgtype != want:
+            raise InputError(topic, f"has type {msgtype}, expected {want}", str(path))
+    for group in sorted(require):
+        if group == "imu" and m.TOPIC_IMU in topics:
+            continue
+        for topic in _GROUPS[group]:
+            if topic not in topics:
+                raise InputError(field, f"has no topic {topic} (needed for the {group}; "
+                                 f"it has: {have})", str(path))
+
+
+@dataclass(frozen=True)
+class BagSetup:
+    """
+    What a reader takes from the metadata and the first message of each decoded topic.
+
+    Attributes
+    ----------
+    metadata : dict
+        ``/trajgen/metadata`` ({} if none).
+    origin : Origin or None
+        The metadata's, else from the first truth (or INS) fix and odom position.
+    start_time_ns : int
+        The metadata's, else the first stamp of the decoded topics.
+    frames : Frames
+    notes : list of str
+        The assumption made without metadata.
+    """
+
+    metadata: dict
+    origin: Origin
+    start_time_ns: int
+    frames: m.Frames
+    notes: list
+
+
+def bag_setup(info, dec):
+    """
+    :class:`BagSetup` from the metadata dict ``info`` ({} if none) and decoded topics ``dec``
+    (topic -> decoded fields; only each topic's first message is used).
+    """
+    notes = []
+    if info:
+        origin = m.metadata_origin(info)
+        start_ns = int(info["start_time_ns"])
+    else:
+        origin = None
+        for group in ("truth", "ins"):
+            if all(t in dec for t in _GROUPS[group]):
+                odom, fix = (dec[t] for t in _GROUPS[group])
+                origin = origin_from_fix(math.radians(fix["latitude"][0]),
+                                         math.radians(fix["longitude"][0]),
+                                         fix["altitude"][0], odom["position"][0])
+                break
+        firsts = [int(d["stamp"][0]) for d in dec.values()]
+        start_ns = min(firsts) if firsts else 0
+        notes.append("no /trajgen/metadata: the origin is taken from the first truth fix and "
+                     "odom position, time zero from the first stamp")
+    fr = dict(info.get("frames", {})) if info else {}
+    for topic, key, sub in ((m.TOPIC_TRUTH_ODOM, "map", "frame_id"),
+                            (m.TOPIC_TRUTH_ODOM, "base", "child_frame_id"),
+                            (m.TOPIC_IMU, "imu", "frame_id"), (m.TOPIC_DTHETA, "imu", "frame_id")):
+        if key not in fr and topic in dec:
+            fr[key] = dec[topic][sub]
+    frames = m.Frames(**{k: fr[k] for k in ("map", "base", "imu") if fr.get(k)})
+    return BagSetup(info, origin, start_ns, frames, notes)
+
+
+def stream_setup(stream, require, field):
+    """
+    :func:`check_topics` and :func:`bag_setup` of a :class:`BagStream` (from the first
+    messages only), and the decoded first message of each decoded topic.
+
+    Returns
+    -------
+    (BagSetup, dict topic -> decoded first message)
+    """
+    check_topics(stream.topics, require, field, stream.path)
+    first = stream.first([m.TOPIC_METADATA] + list(_DECODERS))
+    info = m.decode_metadata(first[m.TOPIC_METADATA]) if m.TOPIC_METADATA in first else {}
+    dec = {t: fn([first[t]], topic=t) for t, fn in _DECODERS.items() if t in first}
+    for group in sorted(set(require) & {"truth", "ins"}):
+        for topic in _GROUPS[group]:
+            if topic not in dec:
+                raise InputError(field, f"topic {topic} has no messages", str(stream.path))
+    return bag_setup(info, dec), dec
+
+
+class WindowDecoder:
+    """
+    Decodes the messages of one topic a window at a time (``_DECODERS``), an error naming
+    the message's index in its topic (not in the window).
+    """
+
+    def __init__(self):
+        self.seen = {}
+
+    def __call__(self, topic, blobs):
+        """Decoded fields of ``blobs``, the next messages of ``topic``."""
+        k = self.seen.get(topic, 0)
+        self.seen[topic] = k + len(blobs)
+        return _DECODERS[topic](blobs, topic=topic, first=k)
+
+
 def read_bag(path, *, require=(), field="bag", prefer_data_raw=False, imu_dt=None):
     """
     Read a bag of this package's topics back into NavStates / ImuSamples.
@@ -449,18 +569,7 @@ def read_bag(path, *, require=(), field="bag", prefer_data_raw=False, imu_dt=Non
     raw = read_raw(path, field=field)
     path = Path(path)
     have = ", ".join(sorted(raw)) or "none"
-    for topic, enc in raw.items():
-        want = m.MSGTYPES.get(topic)
-        if want is not None and enc.msgtype != want:
-            raise InputError(topic, f"has type {enc.msgtype}, expected {want}", str(path))
-    for group in sorted(require):
-        topics = _GROUPS[group]
-        if group == "imu" and m.TOPIC_IMU in raw:
-            continue
-        for topic in topics:
-            if topic not in raw:
-                raise InputError(field, f"has no topic {topic} (needed for the {group}; "
-                                 f"it has: {have})", str(path))
+    check_topics({t: e.msgtype for t, e in raw.items()}, require, field, path)
 
     def blobs(topic):
         return raw[topic].data if topic in raw else None
@@ -481,25 +590,10 @@ def read_bag(path, *, require=(), field="bag", prefer_data_raw=False, imu_dt=Non
             empty = next(t for t in _GROUPS[group] if t not in dec)
             raise InputError(field, f"topic {empty} has no messages", str(path))
 
-    if info:
-        origin = m.metadata_origin(info)
-        start_ns = int(info["start_time_ns"])
-    else:
-        origin = None
-        for group in ("truth", "ins"):
-            if pairs[group]:
-                odom, fix = (dec[t] for t in _GROUPS[group])
-                origin = origin_from_fix(math.radians(fix["latitude"][0]),
-                                           math.radians(fix["longitude"][0]),
-                                           fix["altitude"][0], odom["position"][0])
-                break
-        firsts = [int(d["stamp"][0]) for d in dec.values()]
-        start_ns = min(firsts) if firsts else 0
+    setup = bag_setup(info, dec)
+    origin, start_ns = setup.origin, setup.start_time_ns
 
-    navs, notes = {}, []
-    if not info:
-        notes.append("no /trajgen/metadata: the origin is taken from the first truth fix and "
-                     "odom position, time zero from the first stamp")
+    navs, notes = {}, list(setup.notes)
     for group in ("truth", "ins"):
         if pairs[group]:
             odom_t, fix_t = _GROUPS[group]
@@ -526,13 +620,7 @@ def read_bag(path, *, require=(), field="bag", prefer_data_raw=False, imu_dt=Non
         notes.append(f"IMU period {imu.dt!r} s assumed from the median stamp spacing (the bag "
                      "does not say; --imu-rate sets it)")
 
-    fr = dict(info.get("frames", {})) if info else {}
-    for topic, key, sub in ((m.TOPIC_TRUTH_ODOM, "map", "frame_id"),
-                            (m.TOPIC_TRUTH_ODOM, "base", "child_frame_id"),
-                            (m.TOPIC_IMU, "imu", "frame_id"), (m.TOPIC_DTHETA, "imu", "frame_id")):
-        if key not in fr and topic in dec:
-            fr[key] = dec[topic][sub]
-    frames = m.Frames(**{k: fr[k] for k in ("map", "base", "imu") if fr.get(k)})
+    frames = setup.frames
 
     return BagContents(path=path, topics={t: (e.msgtype, len(e)) for t, e in raw.items()},
                        metadata=info, origin=origin, start_time_ns=start_ns,

@@ -13,6 +13,7 @@ import numpy as np
 
 from trajgen_ros.core import frames as frames_math
 from trajgen_ros.core.samples import ImuSamples, Origin
+from trajgen_ros.core.stream import StampPairer, imu_period_ns, order_notes, unpaired_notes
 from trajgen_ros.core.validation import InputError
 from trajgen_ros.io.cdr import CdrLayoutError, Layout
 from trajgen_ros.io.layouts import (_LAYOUTS, CLOCK, IMU, METADATA_FORMAT, NAVSATFIX,
@@ -247,9 +248,11 @@ def pair_by_stamp(a, b, a_topic, b_topic, notes=None):
     """
     Indices of the messages of two decoded topics that share a stamp, in stamp order.
 
-    Topics recorded live end unevenly (a recorder stopped between the two messages of one
-    instant) and may lose a message: the unpaired ones are skipped, and one line per topic
-    that had any says how many (appended to ``notes``).
+    The whole-topic form of the streams' pairing (:class:`trajgen_ros.core.stream.StampPairer`,
+    which ``trajgen ins``, ``trajgen compare`` and the ins node use): topics recorded live end
+    unevenly (a recorder stopped between the two messages of one instant) and may lose a
+    message, so the unpaired ones are skipped, and so are repeated and earlier stamps of a
+    topic; one line per topic and kind says how many (appended to ``notes``).
 
     Returns
     -------
@@ -262,18 +265,21 @@ def pair_by_stamp(a, b, a_topic, b_topic, notes=None):
         No stamp in common.
     """
     sa, sb = np.asarray(a["stamp"]), np.asarray(b["stamp"])
-    if len(sa) == len(sb) and np.array_equal(sa, sb):
+    if len(sa) == len(sb) and np.array_equal(sa, sb) and (len(sa) < 2
+                                                          or np.all(np.diff(sa) > 0)):
         k = np.arange(len(sa))
         return k, k
-    common, ia, ib = np.intersect1d(sa, sb, assume_unique=False, return_indices=True)
+    pairer = StampPairer(("a", "b"), (1, 1), {"a": a_topic, "b": b_topic})
+    pairer.add("a", sa, np.arange(len(sa), dtype=float)[:, None])
+    pairer.add("b", sb, np.arange(len(sb), dtype=float)[:, None])
+    pairer.close()
+    common, ia, ib = pairer.take()
     if not len(common):
         raise InputError(b_topic, f"no message shares a stamp with {a_topic}", show_value=False)
-    for topic, n, other in ((a_topic, len(sa) - len(ia), b_topic),
-                            (b_topic, len(sb) - len(ib), a_topic)):
-        if n and notes is not None:
-            notes.append(f"{topic}: {n} message(s) without a {other} message of the same "
-                         "stamp; skipped")
-    return ia, ib
+    if notes is not None:
+        notes += unpaired_notes(pairer.counts, {"a": (a_topic, b_topic), "b": (b_topic, a_topic)})
+        notes += order_notes(pairer.counts, pairer.topics)
+    return ia[:, 0].astype(np.intp), ib[:, 0].astype(np.intp)
 
 
 def nav_states(odom, fix, origin, start_ns, *, odom_topic=TOPIC_TRUTH_ODOM,
@@ -309,7 +315,8 @@ def imu_samples(start_ns, *, dtheta=None, dv=None, data_raw=None, dt=None,
     Δθ and Δv are paired by stamp (:func:`pair_by_stamp`: an increment without its partner is
     skipped and said in ``notes``; the INS then sees a gap).  The increments come from ``dtheta`` / ``dv`` (decoded Vector3Stamped) when both are given
     (exact), else from ``data_raw`` (decoded Imu) times the period ``dt``.  ``dt`` defaults to
-    the median stamp difference.  The variances are the covariance diagonals of the first
+    :func:`trajgen_ros.core.stream.imu_period_ns` of the stamps (the median of the first
+    spacings).  The variances are the covariance diagonals of the first
     Imu message (zeros without ``data_raw``).
     """
     if dtheta is not None and dv is not None:
@@ -324,7 +331,7 @@ def imu_samples(start_ns, *, dtheta=None, dv=None, data_raw=None, dt=None,
             raise InputError(dtheta_topic if data_raw is None else TOPIC_IMU,
                              "cannot infer the IMU period from fewer than 2 messages "
                              "(and the bag has no metadata)", len(stamp))
-        dt = float(np.median(np.diff(stamp))) / 1e9
+        dt = imu_period_ns(stamp) / 1e9
     if dtheta is not None and dv is not None:
         d_theta, d_v = dtheta["vector"], dv["vector"]
     else:
