@@ -73,6 +73,8 @@ SLOW = {
     "test_imu.py::test_exact_increments_reproduce_truth_at_1khz": "1 kHz quadrature",
     "test_imu.py::test_quadrature_converged": "quadrature",
     "test_strapdown.py::test_stationary_one_hour_45_deg": "an hour at 100 Hz",
+    "test_ins_stream.py::test_ins_and_compare_memory_does_not_grow_with_the_bag":
+        "five trajgen processes, 100 000 samples",
     "test_packaging.py::test_editable_pip_install_puts_the_scripts_in_bin": "a venv",
     "test_ros_demo.py::test_demo_default_scenario_end_to_end": "three node processes",
     "test_ros_generator.py::test_time_scale_paces_simulation_time": "real-time pacing",
