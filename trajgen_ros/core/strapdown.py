@@ -351,6 +351,49 @@ class StrapdownIns:
 
     # --- public streaming interface -----------------------------------------------------
 
+    def screen(self, t):
+        """
+        Classify stamps the way :meth:`feed` would, without raising: for a live stream that
+        drops what :meth:`feed` would refuse instead of stopping.
+
+        Each stamp is taken against the last one kept (the last one fed, at first): an
+        irregular spacing (not within :data:`STAMP_TOLERANCE` of a whole number ``k >= 1`` of
+        periods, duplicates and earlier stamps included) is not kept, ``k >= 2`` is a gap of
+        ``k - 1`` increments, and a gap longer than ``max_gap_s`` ends the screening (what
+        follows it is for a new run).
+
+        Parameters
+        ----------
+        t : array_like, shape (K,)
+            Interval end stamps [s], in the time base of :meth:`feed`.
+
+        Returns
+        -------
+        keep : bool ndarray (K,)
+            The stamps :meth:`feed` accepts, if given only those (up to ``long_gap``).
+        gaps : list of (int, int)
+            ``(index into t, missing increments)`` of each gap before a kept stamp.
+        long_gap : (int, float) or None
+            Index of the first stamp after a gap longer than ``max_gap_s`` and the gap's
+            length [s]; nothing from it on is kept.
+        """
+        t = np.asarray(t, dtype=float)
+        keep = np.zeros(len(t), dtype=bool)
+        gaps = []
+        last = self._t_last
+        for i, s in enumerate(t.tolist()):
+            d = (s - last) / self.dt
+            k = round(d)
+            if k < 1 or abs(d - k) > STAMP_TOLERANCE:
+                continue
+            if k >= 2 and (k - 1) * self.dt > self.max_gap_s:
+                return keep, gaps, (i, (k - 1) * self.dt)
+            if k >= 2:
+                gaps.append((i, k - 1))
+            keep[i] = True
+            last = s
+        return keep, gaps, None
+
     def feed(self, t, dtheta, dv):
         """
         Add consecutive increments; integrate every complete update.

@@ -18,13 +18,17 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from .samples import NavStates
+from .strapdown import STAMP_TOLERANCE, StrapdownIns
 from .validation import InputError
 
-__all__ = ["EVENT_KINDS", "PERIOD_SPACINGS", "StreamEvent", "StampPairer", "ImuInput", "imu_period_ns",
+__all__ = ["EVENT_KINDS", "PERIOD_SPACINGS", "StreamEvent", "StampPairer", "ImuInput",
+           "InsInput", "time_base_ns", "imu_period_ns",
            "initial_epoch", "order_notes", "unpaired_notes"]
 
 #: What a :class:`StreamEvent` can say.
-EVENT_KINDS = ("duplicate", "out_of_order", "unpaired", "before_initial")
+EVENT_KINDS = ("duplicate", "out_of_order", "unpaired", "before_initial", "irregular", "gap",
+               "long_gap", "halted")
 
 #: Stamp spacings the period estimator looks at (the first ones of the stream).
 PERIOD_SPACINGS = 1000
@@ -48,12 +52,15 @@ class StreamEvent:
         The first stamp concerned [ns].
     topic : str
         The input key (``dtheta``, ``dv``, ``imu``) or topic name the caller gave.
+    seconds : float or None
+        The length of a ``long_gap`` [s].
     """
 
     kind: str
     n: int
     stamp_ns: int
     topic: str = ""
+    seconds: float = None
 
 
 def _as_stamps(stamps, field):
@@ -348,3 +355,225 @@ def initial_epoch(truth_ns, imu_ns, dt_ns, tolerance):
         return None
     i = int(np.argmax(ok))
     return i, int(j[i])
+
+
+def time_base_ns(start_ns):
+    """
+    The whole second at or before ``start_ns`` [ns]: the time base of the INS (its ``t`` are
+    seconds after it, exact as floats for the first 2**53 ns).
+    """
+    return (int(start_ns) // 1_000_000_000) * 1_000_000_000
+
+
+class InsInput:
+    """
+    A live INS input in batches of any size -> runs of :class:`StrapdownIns` (what the ins
+    node does between receiving messages and publishing states).
+
+    The IMU side is :class:`ImuInput`; the truth side (``initial_source="truth"``) a
+    :class:`StampPairer` of the odom and fix stamps (the caller keeps the messages by stamp
+    and decodes the one :meth:`epoch` picks).  Once :meth:`start` has begun a run,
+    :meth:`step` screens the paired increments with :meth:`StrapdownIns.screen` (irregular
+    ones dropped, gaps bridged, a gap longer than ``max_gap_s`` ending the run) and
+    integrates them.  Every drop is a :class:`StreamEvent`; nothing is logged.
+
+    Parameters (keyword-only)
+    -------------------------
+    source : {"increments", "imu"}
+        As :class:`ImuInput`; ``imu`` rates are made increments with the nominal period.
+    initial_source : {"truth", "parameters"}
+        A long gap re-initialises from the next truth pair (truth) or halts the integration.
+    topics : mapping key -> str, optional
+        Names for the events (``dtheta``, ``dv``, ``imu``, ``odom``, ``fix``).
+    """
+
+    def __init__(self, *, source="increments", initial_source="truth", topics=None):
+        if initial_source not in ("truth", "parameters"):
+            raise InputError("initial_source", "must be truth or parameters", initial_source)
+        self.initial_source = initial_source
+        self.imu = ImuInput(source=source, topics=topics)
+        self.truth = StampPairer(("odom", "fix"), (0, 0), topics) \
+            if initial_source == "truth" else None
+        self.ins = None
+        self.halted = False
+        self.runs = 0
+        self.dt_ns = None
+        self.base_ns = None
+        self._ready = []              # paired increments not yet integrated: (stamps, a, b)
+        self._truth_ns = np.empty(0, np.int64)
+
+    # -- input
+
+    def add(self, key, stamps, values=None):
+        """
+        One decoded batch of one topic; ``values`` for the IMU keys (see :class:`ImuInput`),
+        none for ``odom`` / ``fix``.
+
+        Returns
+        -------
+        list of StreamEvent
+        """
+        if key in ("odom", "fix"):
+            if self.truth is None:
+                return []
+            s = _as_stamps(stamps, key)
+            events = self.truth.add(key, s, np.empty((len(s), 0)))
+            got = self.truth.take()[0]
+            if len(got):
+                self._truth_ns = np.concatenate([self._truth_ns, got])
+            return events
+        events = self.imu.add(key, stamps, values)
+        got = self.imu.take()
+        if len(got[0]):
+            if len(got) == 2:
+                got = (got[0], got[1][:, :3], got[1][:, 3:])
+            self._ready.append(got)
+        return events
+
+    @property
+    def pending(self):
+        """Paired increments waiting to be integrated."""
+        return sum(len(r[0]) for r in self._ready)
+
+    def ready_stamps(self):
+        """Stamps [ns] of the paired increments waiting to be integrated."""
+        r = self._ready_arrays()
+        return np.empty(0, np.int64) if r is None else r[0]
+
+    def stale_truth(self, stamps, keep):
+        """
+        Forget all but the newest ``keep`` paired truth stamps; returns those of ``stamps``
+        (the caller's truth messages, by stamp [ns]) that can no longer be an epoch: older
+        than the oldest one kept.
+        """
+        if len(self._truth_ns) > keep:
+            self._truth_ns = self._truth_ns[len(self._truth_ns) - keep:]
+        if not len(self._truth_ns):
+            return []
+        oldest = int(self._truth_ns[0])
+        return [s for s in stamps if s < oldest]
+
+    def _ready_arrays(self):
+        if len(self._ready) > 1:
+            self._ready = [tuple(np.concatenate(x) for x in zip(*self._ready))]
+        return self._ready[0] if self._ready else None
+
+    def period_ns(self, given_s=None):
+        """
+        The nominal IMU period [ns]: ``given_s`` [s] (a parameter, the metadata) if set, else
+        :func:`imu_period_ns` of the paired increments so far, or None (fewer than 2).
+        """
+        if given_s:
+            return float(given_s) * 1e9
+        r = self._ready_arrays()
+        return imu_period_ns(r[0]) if r is not None and len(r[0]) >= 2 else None
+
+    def epoch(self, dt_ns):
+        """
+        The initial epoch [ns] (:func:`initial_epoch` of the held truth and increments, with
+        the tolerance of :data:`core.strapdown.STAMP_TOLERANCE`), or None while undecided.
+        """
+        r = self._ready_arrays()
+        if r is None:
+            return None
+        pick = initial_epoch(self._truth_ns, r[0], dt_ns, STAMP_TOLERANCE)
+        return None if pick is None else int(self._truth_ns[pick[0]])
+
+    # -- runs
+
+    def start(self, initial, *, epoch_ns, dt_ns, start_ns, **ins_options):
+        """
+        Begin a run at ``epoch_ns`` from the state ``initial`` (its ``t`` is replaced by the
+        epoch in the run's time base).
+
+        Parameters
+        ----------
+        initial : NavStates
+            One state: the truth at the epoch, or the initial parameters.
+        epoch_ns : int
+        dt_ns : float
+            The nominal IMU period [ns].
+        start_ns : int
+            ROS time of the scenario start (the metadata's), else the epoch: the time base is
+            its whole second (:func:`time_base_ns`).
+        **ins_options
+            Keyword arguments of :class:`StrapdownIns` (``dt``, ``initial`` and ``gaps``
+            excepted: the live stream bridges).
+
+        Returns
+        -------
+        (NavStates, list of StreamEvent)
+            The initial state (to publish first) and ``before_initial`` for the increments
+            up to the epoch, which are not integrated.
+        """
+        self.dt_ns = float(dt_ns)
+        self.base_ns = time_base_ns(start_ns)
+        t0 = (int(epoch_ns) - self.base_ns) / 1e9
+        init = NavStates(t=np.array([t0]), q_nb=initial.q_nb[:1], v_n=initial.v_n[:1],
+                         lat=initial.lat[:1], lon=initial.lon[:1], h=initial.h[:1],
+                         omega_nb_b=initial.omega_nb_b[:1], a_n=initial.a_n[:1])
+        self.ins = StrapdownIns(initial=init, dt=self.dt_ns / 1e9, gaps="bridge",
+                                **ins_options)
+        self.runs += 1
+        self._truth_ns = self._truth_ns[self._truth_ns > epoch_ns]
+        events = []
+        r = self._ready_arrays()
+        if r is not None:
+            before = r[0] <= epoch_ns
+            if before.any():
+                events.append(StreamEvent("before_initial", int(before.sum()), int(epoch_ns)))
+                self._ready = [tuple(x[~before] for x in r)] if (~before).any() else []
+        return init, events
+
+    @property
+    def start_s(self):
+        """The run's time base as whole seconds (what the encoders take as ``start_time``)."""
+        return self.base_ns // 1_000_000_000
+
+    def step(self, tail="single_sample"):
+        """
+        Integrate the paired increments received so far.
+
+        Returns
+        -------
+        states : list of NavStates
+            To publish, in order (a run ended by a long gap included its tail).
+        events : list of StreamEvent
+            ``irregular`` (dropped), ``gap`` (bridged), ``long_gap`` (with ``seconds``; the
+            run is finished: :attr:`ins` is None again for a new :meth:`start`, or
+            :attr:`halted`), ``halted`` (not integrated).
+        """
+        r = self._ready_arrays()
+        self._ready = []
+        if r is None or not len(r[0]):
+            return [], []
+        stamps, a, b = r
+        if self.halted:
+            return [], [StreamEvent("halted", len(stamps), int(stamps[0]))]
+        if self.imu.source == "imu":
+            dt = self.dt_ns / 1e9
+            a, b = a * dt, b * dt                       # as io.decode.imu_samples does
+        t = (stamps - self.base_ns) / 1e9
+        keep, gaps, long_gap = self.ins.screen(t)
+        events = [StreamEvent("gap", n, int(stamps[i])) for i, n in gaps]
+        end = len(t) if long_gap is None else long_gap[0]
+        bad = ~keep[:end]
+        if bad.any():
+            events.append(StreamEvent("irregular", int(bad.sum()),
+                                      int(stamps[:end][bad][0])))
+        states = []
+        if keep.any():
+            states.append(self.ins.feed(t[keep], a[keep], b[keep]))
+        if long_gap is None:
+            return states, events
+        i, seconds = long_gap
+        events.append(StreamEvent("long_gap", 1, int(stamps[i]), seconds=float(seconds)))
+        states.append(self.ins.finish(tail=tail))
+        rest = (stamps[i:], r[1][i:], r[2][i:])
+        if self.initial_source == "truth":
+            self.ins = None
+            self._ready = [rest]                    # for the next epoch
+        else:
+            self.halted = True
+            events.append(StreamEvent("halted", len(rest[0]), int(rest[0][0])))
+        return states, events

@@ -13,7 +13,10 @@ and publishes every update on ``ins/odom`` and ``ins/fix`` with the encoders of
 :mod:`trajgen_ros.io.messages`, the initial state first.  The origin, the time base, the IMU
 period, the frames and (with ``model_from_metadata``) the gravity model and Earth rate come
 from the generator's latched ``trajgen/metadata``, as ``trajgen ins`` takes them from a bag.
-No numerics of its own: stamps are only sorted, paired and checked.
+No numerics and no stamp logic of its own: pairing, ordering, the IMU period, the initial
+epoch, the time base and the stamp screening are :class:`trajgen_ros.core.stream.InsInput`'s
+(the same module ``trajgen ins`` reads a bag with); the node decodes, feeds, publishes and
+logs the events the core returns.
 
 Bad stamps
 ----------
@@ -42,6 +45,7 @@ import time
 import numpy as np
 
 from trajgen_ros.core.frames import origin_from_fix
+from trajgen_ros.core.stream import InsInput
 from trajgen_ros.core.validation import InputError
 from trajgen_ros.ros.common import (BackPressure, Param, PublisherWatch, TrajgenNode,
                                     drain_subscription, keep_all_qos, latched_qos, message_class,
@@ -118,7 +122,8 @@ PARAMS = (
 _WHAT = {
     "duplicate": "a stamp equal to the previous one of {topic} ({stamp} ns); dropped",
     "out_of_order": "a stamp earlier than the previous one of {topic} ({stamp} ns); dropped",
-    "unpaired": "{topic} at {stamp} ns has no partner on the other increment topic; dropped",
+    "unpaired": "{topic} at {stamp} ns has no partner of the same stamp on the other topic of "
+                "its pair; dropped",
     "gap": "{n} increment(s) missing before {stamp} ns; bridged by the core (linear "
            "interpolation, gaps='bridge')",
     "irregular": "stamp {stamp} ns is not a whole number of IMU periods after the previous "
@@ -144,7 +149,6 @@ class InsNode(TrajgenNode):
     PARAMS = PARAMS
 
     def __init__(self, *, context=None, parameter_overrides=None, namespace=None):
-        self.ins = None
         self._closed = False
         super().__init__("ins", context=context, parameter_overrides=parameter_overrides,
                          namespace=namespace)
@@ -196,14 +200,11 @@ class InsNode(TrajgenNode):
         self.watch = PublisherWatch(self, list(self.imu_topics.values()),
                                     quiet_s=p["end_quiet_s"])
         self.counts = {}
-        self.last_seen = {}
-        self.pending = {"dtheta": {}, "dv": {}}
-        self.ready = []                  # (stamp ns, a, b): increments, or rates for input imu
-        self.truth = {"odom": {}, "fix": {}}
+        self.input = InsInput(source=p["input"], initial_source=p["initial_source"],
+                              topics=self.topic_names)
+        self.truth = {"odom": {}, "fix": {}}     # the truth messages by stamp (for the epoch)
         self.first_data = None           # wall time of the first data (metadata wait)
         self.published = 0
-        self.halted = False              # integration stopped after a long gap
-        self.runs = 0                    # initialisations (a long gap starts another)
         self.timer = self.create_timer(PERIOD_S, self._process,
                                        clock=Clock(clock_type=ClockType.STEADY_TIME))
         self.get_logger().info(
@@ -246,109 +247,103 @@ class InsNode(TrajgenNode):
         return decode_stream(STREAM_TYPES[kind], blobs, topic, lambda err: self._note(
             "undecodable", topic=topic, error=err))
 
-    def _in_order(self, kind, stamps, values):
-        """Drop (and count) stamps not after the previous one of the topic."""
-        out = []
-        last = self.last_seen.get(kind)
-        for s, v in zip(stamps.tolist(), values):
-            if last is not None and s <= last:
-                self._note("duplicate" if s == last else "out_of_order",
-                           topic=self.topic_names[kind], stamp=s)
-                continue
-            last = s
-            out.append((s, v))
-        if last is not None:
-            self.last_seen[kind] = last
-        return out
-
     # ----------------------------------------------------------------- processing
 
+    @property
+    def ins(self):
+        """The StrapdownIns of the current run (None before the first and between runs)."""
+        return self.input.ins if getattr(self, "input", None) is not None else None
+
+    @property
+    def ready(self):
+        """Stamps [ns] of the paired increments not yet integrated."""
+        return self.input.ready_stamps()
+
+    @property
+    def runs(self):
+        """INS runs started (a long gap starts another)."""
+        return self.input.runs
+
+    def _events(self, events):
+        for e in events:
+            self._note(e.kind, n=e.n, topic=e.topic, stamp=e.stamp_ns, seconds=e.seconds,
+                       action=self._LONG_GAP_ACTION[self.p["initial_source"]])
+
+    _LONG_GAP_ACTION = {"truth": "re-initialising from the next truth pair",
+                        "parameters": "integration stops (no truth to re-initialise from)"}
+
     def _collect(self):
-        """Decode the queues; pair the increments; keep the truth until initialised."""
+        """Decode the queues and hand them to the core input stream."""
         for kind in list(self.queues):
             got = self._decode(kind)
             if got is None:
                 continue
             if self.first_data is None:
                 self.first_data = time.monotonic()
-            items = self._in_order(kind, *got)
-            if kind == "imu":
-                self.ready += [(s, v[:3], v[3:]) for s, v in items]
-            elif kind in ("dtheta", "dv"):
-                self.pending[kind].update(items)
+            stamps, payload = got
+            if kind in ("odom", "fix"):
+                self.truth[kind].update(zip(stamps.tolist(), payload))
+                self._events(self.input.add(kind, stamps))
             else:
-                held = self.truth[kind]
-                held.update(items)
-                if self.ins is not None:        # initialised: keep the newest (for a re-start)
-                    for s in list(held)[:max(0, len(held) - TRUTH_KEPT)]:
-                        del held[s]
-        if "dtheta" in self.queues:
-            th, dv = self.pending["dtheta"], self.pending["dv"]
-            for s in sorted(set(th) & set(dv)):
-                self.ready.append((s, th.pop(s), dv.pop(s)))
-            # a stamp older than the newest of the other topic will never find its partner
-            for kind, other in (("dtheta", "dv"), ("dv", "dtheta")):
-                newest = self.last_seen.get(other)
-                if newest is None:
-                    continue
-                for s in [s for s in self.pending[kind] if s < newest]:
-                    del self.pending[kind][s]
-                    self._note("unpaired", topic=self.topic_names[kind], stamp=s)
-            self.ready.sort(key=lambda r: r[0])
+                self._events(self.input.add(kind, stamps, payload))
+        if self.ins is not None:          # initialised: keep the newest truth (a re-start)
+            for held in self.truth.values():
+                for s in self.input.stale_truth(list(held), TRUTH_KEPT):
+                    del held[s]
 
     def _period_ns(self):
-        """The nominal IMU period [ns] (float) once known, else None."""
-        if self.p["imu_period_s"] > 0.0:
-            return self.p["imu_period_s"] * 1e9
-        if self.meta and self.meta.get("imu_dt"):
-            return float(self.meta["imu_dt"]) * 1e9
-        if self.meta is None and not self._metadata_waited():
+        """The nominal IMU period [ns] once known (the parameter, the metadata's, else the
+        core's estimate once the metadata wait is over), else None."""
+        given = self.p["imu_period_s"] or (self.meta or {}).get("imu_dt")
+        if not given and self.meta is None and not self._metadata_waited():
             return None
-        if len(self.ready) >= 2:
-            return float(min(b[0] - a[0] for a, b in zip(self.ready, self.ready[1:])))
-        return None
+        return self.input.period_ns(given)
 
     def _metadata_waited(self):
         return self.first_data is not None and \
             time.monotonic() - self.first_data >= METADATA_WAIT_S
 
-    def _dt(self):
-        return self.dt_ns / 1e9
-
     def _process(self):
         if self.done:
             return
         self._collect()
-        if self.ins is None:
-            self._try_initialise()
-        if self.ins is not None and self.ready:
-            items, self.ready = self.ready, []
-            self._feed(items)          # after a long gap it hands back what follows it
+        self._step()
         if self.p["exit_when_input_gone"] and self.watch.ended():
             self.get_logger().info("every IMU publisher has left; finishing")
             self._close()
             self.done = True
 
+    def _step(self):
+        """Start a run if none is going, integrate what is ready (a long gap may end the run
+        and the next one start from what follows it)."""
+        for _ in range(2):
+            if self.ins is None and not self.input.halted:
+                self._try_initialise()
+            if self.ins is None and not self.input.halted:
+                return
+            try:
+                states, events = self.input.step(tail=self.p["tail"])
+            except InputError as err:   # not expected after the screening; never a crash
+                self._note("undecodable", topic="the increments", error=err)
+                return
+            self._events(events)
+            for st in states:
+                self._publish(st)
+            if self.ins is not None or self.input.halted:
+                return
+
     def _try_initialise(self):
         from trajgen_ros.core.samples import NavStates, Origin
-        from trajgen_ros.core.strapdown import STAMP_TOLERANCE, StrapdownIns
         from trajgen_ros.io import messages as m
         p = self.p
         if self.meta is None and not self._metadata_waited():
             return
         dt_ns = self._period_ns()
-        if dt_ns is None or not self.ready:
+        if dt_ns is None or not self.input.pending:
             return
         meta = self.meta or {}
         if p["initial_source"] == "truth":
-            chosen = None
-            for s0 in sorted(set(self.truth["odom"]) & set(self.truth["fix"])):
-                after = [r[0] for r in self.ready if r[0] > s0]
-                if not after:
-                    break
-                if abs((after[0] - s0) / dt_ns - 1.0) <= STAMP_TOLERANCE:
-                    chosen = s0
-                    break
+            chosen = self.input.epoch(dt_ns)
             if chosen is None:
                 return
             odom = m.decode_odometry([self.truth["odom"][chosen]])
@@ -357,29 +352,19 @@ class InsNode(TrajgenNode):
                 origin = m.metadata_origin(meta)
             else:
                 origin = origin_from_fix(math.radians(fix["latitude"][0]),
-                                           math.radians(fix["longitude"][0]),
-                                           fix["altitude"][0], odom["position"][0])
+                                         math.radians(fix["longitude"][0]),
+                                         fix["altitude"][0], odom["position"][0])
+            initial = m.nav_states(odom, fix, origin, 0)
             frames_found = {"map": odom["frame_id"], "base": odom["child_frame_id"]}
         else:
             chosen = m.start_time_ns(p["initial_time"])
             lat, lon, h = p["initial_position"]
             origin = m.metadata_origin(meta) if meta else \
                 Origin(math.radians(lat), math.radians(lon), h)
-            frames_found = {}
-        base_ns = int(meta.get("start_time_ns", chosen))
-        self.base_s = base_ns // 1_000_000_000         # whole seconds: exact as a float start
-        self.base_ns = self.base_s * 1_000_000_000
-        t0 = (chosen - self.base_ns) / 1e9
-        if p["initial_source"] == "truth":
-            initial = m.nav_states(odom, fix, origin, self.base_ns)
-        else:
-            initial = NavStates(t=np.array([t0]), q_nb=np.array([p["initial_q_nb"]]),
+            initial = NavStates(t=np.zeros(1), q_nb=np.array([p["initial_q_nb"]]),
                                 v_n=np.array([p["initial_velocity_enu"]]),
                                 lat=np.radians([lat]), lon=np.radians([lon]), h=np.array([h]))
-        before = [r for r in self.ready if r[0] <= chosen]
-        if before:
-            self._note("before_initial", n=len(before), stamp=chosen)
-        self.ready = [r for r in self.ready if r[0] > chosen]
+            frames_found = {}
         mfm = p["model_from_metadata"]
         gravity = meta.get("gravity_model", p["gravity_model"]) if mfm else p["gravity_model"]
         earth_rate = bool(meta.get("earth_rate", p["earth_rate"])) if mfm else p["earth_rate"]
@@ -389,82 +374,23 @@ class InsNode(TrajgenNode):
         self.frames = m.Frames(map=p["map_frame"] or frames.get("map") or "map",
                                base=p["base_frame"] or frames.get("base") or "base_link")
         self.origin = origin
-        self.dt_ns = dt_ns
-        self.ins = StrapdownIns(initial=initial, dt=dt_ns / 1e9, algorithm=p["algorithm"],
-                                gravity_model=gravity, earth_rate=earth_rate,
-                                second_order_rotation=p["second_order_rotation"],
-                                gaps="bridge", max_gap_s=p["max_gap_s"])
-        self.last_fed = chosen
-        self.runs += 1
-        self._publish(initial)
+        first, events = self.input.start(
+            initial, epoch_ns=chosen, dt_ns=dt_ns,
+            start_ns=int(meta.get("start_time_ns", chosen)), algorithm=p["algorithm"],
+            gravity_model=gravity, earth_rate=earth_rate,
+            second_order_rotation=p["second_order_rotation"], max_gap_s=p["max_gap_s"])
+        self._events(events)
+        self._publish(first)
         self.get_logger().info(
             f"initialised at {chosen} ns ({p['initial_source']}); {p['algorithm']}, "
-            f"dt {dt_ns / 1e9:g} s, gravity {gravity}, earth rate {earth_rate}")
-
-    def _feed(self, items):
-        from trajgen_ros.core.strapdown import STAMP_TOLERANCE
-        if self.halted:
-            self._halted(items)
-            return
-        keep = []
-        last = self.last_fed
-        for n, (s, a, b) in enumerate(items):
-            d = (s - last) / self.dt_ns
-            k = round(d)
-            if k < 1 or abs(d - k) > STAMP_TOLERANCE:
-                self._note("irregular", stamp=s)
-                continue
-            if k >= 2 and (k - 1) * self.dt_ns / 1e9 > self.p["max_gap_s"]:
-                self._feed_kept(keep, last)
-                self._long_gap(s, (k - 1) * self.dt_ns / 1e9, items[n:])
-                return
-            if k >= 2:
-                self._note("gap", n=k - 1, stamp=s)
-            keep.append((s, a, b))
-            last = s
-        self._feed_kept(keep, last)
-
-    def _long_gap(self, stamp, seconds, rest):
-        """After a gap longer than max_gap_s: end this INS run, then re-initialise or stop."""
-        truth = self.p["initial_source"] == "truth"
-        self._note("long_gap", stamp=stamp, seconds=seconds,
-                   action="re-initialising from the next truth pair" if truth else
-                   "integration stops (no truth to re-initialise from)")
-        self._publish(self.ins.finish(tail=self.p["tail"]))
-        if truth:
-            self.ins = None
-            self.ready = list(rest)     # the next ones, for _try_initialise
-        else:
-            self.halted = True
-            self._halted(rest)
-
-    def _halted(self, items):
-        """Count increments that arrive after integration stopped (logged once)."""
-        if items:
-            self._note("halted", n=len(items), stamp=items[0][0])
-
-    def _feed_kept(self, keep, last):
-        if not keep:
-            return
-        stamps = np.array([r[0] for r in keep], dtype=np.int64)
-        a = np.array([r[1] for r in keep], dtype=float)
-        b = np.array([r[2] for r in keep], dtype=float)
-        if self.p["input"] == "imu":
-            dt = self._dt()
-            a, b = a * dt, b * dt                      # as io.messages.imu_samples does
-        try:
-            states = self.ins.feed((stamps - self.base_ns) / 1e9, a, b)
-        except InputError as err:   # not expected after the checks above; never a crash
-            self._note("undecodable", n=len(keep), topic="the increments", error=err)
-            return
-        self.last_fed = last
-        self._publish(states)
+            f"dt {self.ins.dt:g} s, gravity {gravity}, earth rate {earth_rate}")
 
     def _publish(self, states):
         from trajgen_ros.io import messages as m
         if len(states) == 0:
             return
-        odom, fix = m.encode_ins(states, self.origin, start_time=self.base_s, frames=self.frames)
+        odom, fix = m.encode_ins(states, self.origin, start_time=self.input.start_s,
+                                 frames=self.frames)
         for o, f in zip(odom.data, fix.data):
             self.sender.send(self.odom_pub, o)
             self.sender.send(self.fix_pub, f)
@@ -477,9 +403,7 @@ class InsNode(TrajgenNode):
         self._closed = True
         if self.ins is not None:        # what is left; a long gap in it may end the run
             self._collect()
-            if self.ready:
-                items, self.ready = self.ready, []
-                self._feed(items)
+            self._step()
         if self.ins is None and self.runs:
             self.get_logger().info(f"done after a long gap that no truth pair followed: "
                                    f"{self.published} states published; stamp events: "
@@ -494,7 +418,7 @@ class InsNode(TrajgenNode):
                 "initial_time) followed one IMU period later by an increment")
             self.exit_code = 1
             return
-        if not self.halted:             # a halted run was finished at its long gap
+        if not self.input.halted:       # a halted run was finished at its long gap
             self._publish(self.ins.finish(tail=self.p["tail"]))
         rep = self.ins.report()
         notes = "; ".join(rep.messages()) or "none"
