@@ -5,9 +5,12 @@ rosbag2 (version 9, mcap or sqlite3) writing and reading with rosbags; no rclpy.
   recorder) are :mod:`trajgen_ros.io.writer`'s, re-exported here with the names of
   :mod:`trajgen_ros.io.bagfiles` (storages, QoS, errors), so ``io.bag`` is the one import.
 - :func:`read_raw` returns every topic's timestamps and bytes; :func:`read_bag` decodes the
-  package's topics into NavStates / ImuSamples.  Both also read a bag cut short (a killed
-  recorder) as far as it is complete, through :mod:`trajgen_ros.io.recover`, and say what
-  they skipped.
+  package's topics into NavStates / ImuSamples.  :class:`BagStream` reads a bag in time
+  windows, in :func:`read_raw`'s order, with bounded memory (``trajgen ins`` and ``trajgen
+  compare``; :func:`stream_setup` and :class:`WindowDecoder` give it :func:`read_bag`'s checks,
+  origin, time zero and frames, and its error indices).  All of them also read a bag cut
+  short (a killed recorder) as far as it is complete, through :mod:`trajgen_ros.io.recover`,
+  and say what they skipped.
 - :func:`reindex` rebuilds such a bag in place (``trajgen reindex``).
 
 Every topic's offered QoS profiles are written into the bag metadata (``metadata.yaml`` and the
