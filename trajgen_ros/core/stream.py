@@ -276,9 +276,8 @@ def order_notes(counts, topics):
     out = []
     for (kind, key), n in counts.items():
         if kind in ("duplicate", "out_of_order"):
-            what = "a repeated" if kind == "duplicate" else "an earlier"
-            out.append(f"{topics[key]}: {n} message(s) with {what} stamp than the one before; "
-                       "dropped")
+            what = "the stamp of" if kind == "duplicate" else "an earlier stamp than"
+            out.append(f"{topics[key]}: {n} message(s) with {what} the one before; dropped")
     return out
 
 
