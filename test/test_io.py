@@ -538,3 +538,19 @@ def test_decode_stream_drops_a_bad_message_alone(rng):
     assert len(bad) == 2 and all(isinstance(e, InputError) for e in bad)
     assert bad[1].field == "/imu/delta_theta.vector[0]"          # the NaN, named
     assert m.decode_stream("increment", [blobs[2]], m.TOPIC_DTHETA, bad.append) is None
+
+
+def test_navsatfix_longitude_is_wrapped_into_its_range():
+    """A 10 h INS solution drifted past +180 deg of longitude and compare rejected the bag."""
+    from trajgen_ros.core.samples import NavStates
+    from trajgen_ros.io import decode, messages
+    lon = np.radians(np.array([10.0, 179.5, 181.0, 540.5, -190.0]))
+    n = len(lon)
+    states = NavStates(t=np.arange(n, dtype=float), q_nb=np.tile([0.0, 0.0, 0.0, 1.0], (n, 1)),
+                       v_n=np.zeros((n, 3)), lat=np.full(n, 0.7), lon=lon, h=np.zeros(n))
+    enc = messages.encode_navsatfix(states)
+    fix = decode.decode_navsatfix(enc.data)
+    got = fix["longitude"]
+    assert np.allclose(got, [10.0, 179.5, -179.0, -179.5, 170.0], rtol=0, atol=1e-9)
+    # inside the range the value is untouched, bit for bit
+    assert got[0] == np.degrees(lon[0]) and got[1] == np.degrees(lon[1])

@@ -151,7 +151,11 @@ def encode_navsatfix(states, *, start_time=0.0, frames=Frames(), topic=TOPIC_TRU
     rec["status"] = _STATUS_FIX
     rec["service"] = _SERVICE_GPS
     rec["latitude"] = np.degrees(np.asarray(states.lat, dtype=float))
-    rec["longitude"] = np.degrees(np.asarray(states.lon, dtype=float))
+    # wrapped to [-180, 180): an INS's longitude is an unwrapped angle (a long run, or a
+    # diverging solution, passes the antimeridian); NavSatFix's is a position
+    lon = np.degrees(np.asarray(states.lon, dtype=float))
+    rec["longitude"] = np.where((lon >= -180.0) & (lon < 180.0), lon,
+                                (lon + 180.0) % 360.0 - 180.0)
     rec["altitude"] = np.asarray(states.h, dtype=float)
     if position_var is None:
         rec["position_covariance_type"] = _COV_UNKNOWN
