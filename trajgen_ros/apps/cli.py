@@ -14,7 +14,6 @@ import math
 import re
 import sys
 import time
-from fractions import Fraction
 
 from trajgen_ros.core.imu import INVERSIONS
 from trajgen_ros.core.strapdown import ALGORITHMS
@@ -69,6 +68,16 @@ def _positive_float(name):
 
 def _float(name):
     return _number(name, positive=False)
+
+
+def _integer(name):
+    """argparse type: an integer (its range is checked by the command, as an InputError)."""
+    def conv(text):
+        try:
+            return int(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"{name}: must be an integer, got {text!r}") from None
+    return conv
 
 
 def _seed(text):
@@ -174,6 +183,29 @@ def build_parser():
                     help="start once N subscriptions matched (default: the discovery window)")
     pl.add_argument("--discovery", type=_float("--discovery"), default=3.0,
                     help="discovery window [s] before playing (default 3)")
+
+    mc = sub.add_parser("montecarlo", help="N runs under the IMU error model through one INS: "
+                                           "per-run rows, mean / sigma envelopes, figures")
+    mc.add_argument("scenario", help="scenario YAML file or shipped scenario name")
+    mc.add_argument("--runs", type=_integer("--runs"), required=True, help="number of runs N > 0")
+    mc.add_argument("--algorithm", choices=tuple(ALGORITHMS), required=True)
+    mc.add_argument("--workers", type=_integer("--workers"), default=None,
+                    help="local worker processes (default: the number of CPUs)")
+    mc.add_argument("--scheduler", default=None,
+                    help="address of a Dask scheduler: run there instead (needs the 'cluster' "
+                         "extra)")
+    mc.add_argument("--seed", type=_seed, default=0,
+                    help="root seed; run i draws from SeedSequence(seed).spawn(N)[i]")
+    mc.add_argument("--errors", default=None,
+                    help="IMU error preset instead of the scenario's imu_errors")
+    mc.add_argument("--imu-rate", type=_positive_float("--imu-rate"), default=None,
+                    help="IMU rate [Hz] (default: the scenario's)")
+    mc.add_argument("--points", type=_integer("--points"), default=None,
+                    help="points of the decimated time grid (default 201)")
+    mc.add_argument("--resume", nargs="?", const=True, default=False, metavar="DIR",
+                    help="continue the stopped campaign in DIR (or in the -o folder)")
+    mc.add_argument("-o", "--output", default=None,
+                    help="campaign folder (new or empty; required unless --resume DIR)")
 
     d = sub.add_parser("demo", help="the live pipeline end to end on the default scenario")
     d.add_argument("--scenario", default="default")
@@ -326,53 +358,16 @@ def _describe(model):
 # ----------------------------------------------------------------------------- ins
 
 def cmd_ins(args):
-    from trajgen_ros.core import strapdown
-    from trajgen_ros.io import bag, messages
+    from trajgen_ros.apps.ins import ins_bag
 
-    imu_dt = 1.0 / args.imu_rate if args.imu_rate else None
-    contents = bag.read_bag(args.input, require=("truth", "imu"), field="IN_BAG", imu_dt=imu_dt)
-    bag.check_output_path(args.output, "--output")
-    meta = contents.metadata or {}
-    notes = list(contents.notes)
-    model = {}
-    for key, option, default, flag in (("gravity_model", args.gravity_model, "wgs84",
-                                        "--gravity-model"),
-                                       ("earth_rate", args.earth_rate, True, "--earth-rate")):
-        if option is not None:
-            model[key] = option
-            if key in meta and meta[key] != option:
-                notes.append(f"{key} {option} as given, not the metadata's {meta[key]}")
-        elif key in meta:
-            model[key] = meta[key]
-        else:
-            model[key] = default
-            notes.append(f"{key} {default} assumed (the bag does not say; {flag} sets it)")
-    for note in notes:
-        print(f"note       {note}")
-    if args.source == "imu" and "/imu/data_raw" not in contents.topics:
-        raise InputError("--input", "imu needs the topic /imu/data_raw, which the bag lacks", "imu")
-    if args.source == "increments" and contents.imu_source != "increments":
-        raise InputError("--input", "increments needs /imu/delta_theta and /imu/delta_velocity, "
-                         "which the bag lacks (it has /imu/data_raw: use --input imu)",
-                         "increments")
-    imu = contents.imu if args.source == "increments" or contents.imu_source == "data_raw" \
-        else bag.read_bag(args.input, field="IN_BAG", prefer_data_raw=True, imu_dt=imu_dt).imu
-    res = strapdown.run_ins(imu, initial=contents.truth, algorithm=args.algorithm,
-                            gravity_model=model["gravity_model"],
-                            earth_rate=bool(model["earth_rate"]),
-                            second_order_rotation=args.second_order_rotation, gaps=args.gaps,
-                            max_gap_s=args.max_gap_s)
-    start = Fraction(contents.start_time_ns, 10 ** 9)   # exact: a float loses ~100 ns at epoch scale
-    raw = bag.read_raw(args.input, field="IN_BAG")
-    keep = [enc for topic, enc in raw.items() if not topic.startswith("/ins/")]
-    topics = keep + messages.encode_ins(res.states, contents.origin, start_time=start,
-                                        frames=contents.frames)
-    bag.write_bag(args.output, topics, storage=args.storage, field="--output")
-    report = getattr(res, "report", None)
-    print(f"ins        {args.algorithm}: {len(res.states)} updates from {len(imu)} increments "
+    res = ins_bag(args.input, args.output, algorithm=args.algorithm, source=args.source,
+                  gravity_model=args.gravity_model, earth_rate=args.earth_rate,
+                  second_order_rotation=args.second_order_rotation, gaps=args.gaps,
+                  max_gap_s=args.max_gap_s,
+                  imu_dt=1.0 / args.imu_rate if args.imu_rate else None, storage=args.storage)
+    print(f"ins        {args.algorithm}: {res.states} updates from {res.increments} increments "
           f"({args.source})")
-    notes = report.messages() if hasattr(report, "messages") else ((str(report),) if report else ())
-    for note in notes:
+    for note in res.report.messages():
         print(f"note       {note}")
     print(f"bag        {args.output}")
     return 0
@@ -407,6 +402,23 @@ def cmd_paper(args):
 def cmd_proof(args):
     from trajgen_ros.apps import proof
     return proof.run(args.output, quick=args.quick)
+
+
+def cmd_montecarlo(args):
+    from trajgen_ros.apps import montecarlo
+    output = args.output
+    if isinstance(args.resume, str):
+        if output is not None and output != args.resume:
+            raise InputError("--resume", f"names another folder than --output {output}",
+                             args.resume)
+        output = args.resume
+    if output is None:
+        raise InputError("--output", "is required (or --resume DIR)", None, show_value=False)
+    return montecarlo.run(args.scenario, runs=args.runs, algorithm=args.algorithm,
+                          output=output, workers=args.workers, scheduler=args.scheduler,
+                          seed=args.seed, resume=bool(args.resume), errors=args.errors,
+                          imu_rate_hz=args.imu_rate,
+                          points=montecarlo.DEFAULT_POINTS if args.points is None else args.points)
 
 
 def cmd_demo(args):
@@ -447,8 +459,9 @@ def cmd_play(args):
     return player.main(play_arguments(args))
 
 
-COMMANDS = {"play": cmd_play, "generate": cmd_generate, "ins": cmd_ins, "compare": cmd_compare,
-            "reindex": cmd_reindex, "paper": cmd_paper, "proof": cmd_proof, "demo": cmd_demo}
+COMMANDS = {"generate": cmd_generate, "ins": cmd_ins, "compare": cmd_compare,
+            "reindex": cmd_reindex, "paper": cmd_paper, "proof": cmd_proof, "demo": cmd_demo,
+            "play": cmd_play, "montecarlo": cmd_montecarlo}
 
 
 #: (command, argument) -> (how its path is checked before the command runs, field name)
@@ -458,7 +471,8 @@ PATH_ARGS = {
     ("compare", "json_file"): ("new_file", "--json"),
     ("compare", "plot_dir"): ("out_dir", "--plot"), ("reindex", "bag"): ("bag", "BAG"),
     ("paper", "output"): ("out_dir", "--output"), ("proof", "output"): ("out_dir", "--output"),
-    ("demo", "output"): ("out_dir", "--output"),
+    ("demo", "output"): ("out_dir", "--output"), ("play", "bag"): ("bag", "BAG"),
+    ("montecarlo", "output"): ("out_dir", "--output"),
 }
 
 
