@@ -61,7 +61,6 @@ after ``wait_timeout_s`` with a warning naming what did not match.
 import math
 import time
 from dataclasses import replace
-from types import SimpleNamespace
 
 import numpy as np
 
@@ -154,13 +153,11 @@ def encode_run(gen, *, start_time, frames, metadata=True):
 
 def encode_window(stream, window, *, start_time, frames, metadata):
     """
-    The messages of one stream window as ``io.messages.encode_generated`` encodes a run
-    (same bytes: every message is encoded on its own), the metadata only with ``metadata``.
+    The messages of one stream window: ``io.messages.encode_window`` (the one definition
+    ``trajgen generate`` writes), without the metadata topic unless ``metadata``.
     """
-    part = SimpleNamespace(scenario=stream.scenario, origin=stream.origin, imu=window.imu,
-                           truth=window.truth, seed=stream.seed, inversion=stream.inversion,
-                           error_model=stream.error_model)
-    return encode_run(part, start_time=start_time, frames=frames, metadata=metadata)
+    topics = m.encode_window(stream, window, start_time=start_time, frames=frames)
+    return topics if metadata else [e for e in topics if e.topic != m.TOPIC_METADATA]
 
 
 def tf_layout(frames):
