@@ -22,6 +22,7 @@ import pytest
 from rosbags.rosbag2 import Reader
 
 from trajgen_ros.apps import cli
+from trajgen_ros.apps import progress as prog
 from trajgen_ros.core.generate import generate
 from trajgen_ros.core.scenario import parse_scenario
 from trajgen_ros.core.validation import InputError
@@ -189,24 +190,31 @@ def test_progress_bar_on_a_terminal_only_and_only_for_long_runs(tmp_path, statef
     n = len(gen.imu)
     # a terminal and a run longer than the delay: the bar counts the IMU samples
     term = _Terminal()
-    monkeypatch.setattr(cli.sys, "stderr", term)
-    monkeypatch.setattr(cli, "PROGRESS_DELAY_S", 0.0)
-    with cli._Progress("generate", "sample", 0.0) as progress:
+    monkeypatch.setattr(prog.sys, "stderr", term)
+    monkeypatch.setattr(prog, "PROGRESS_DELAY_S", 0.0)
+    with prog.Progress("generate", "sample", 0.0) as progress:
         cli.generate_bag(stateful, tmp_path / "a", seed=3, window_s=10.0, progress=progress)
         assert progress.bar.n == n and progress.bar.total == n
     # (tqdm redraws at most every 0.1 s, and a closed bar clears its line: the first draw)
     assert "generate:" in term.text and "sample/s" in term.text
     # a short run (within the delay) shows nothing, nor does a non-terminal stderr
     term = _Terminal()
-    monkeypatch.setattr(cli.sys, "stderr", term)
-    monkeypatch.setattr(cli, "PROGRESS_DELAY_S", 3600.0)
+    monkeypatch.setattr(prog.sys, "stderr", term)
+    monkeypatch.setattr(prog, "PROGRESS_DELAY_S", 3600.0)
     assert cli.main(["generate", "default", "-o", str(tmp_path / "b")]) == 0
     assert term.text == ""
     monkeypatch.undo()
-    monkeypatch.setattr(cli, "PROGRESS_DELAY_S", 0.0)
+    monkeypatch.setattr(prog, "PROGRESS_DELAY_S", 0.0)
     assert cli.main(["generate", "default", "-o", str(tmp_path / "c")]) == 0
     out, err = capsys.readouterr()
     assert err == "" and out.count("\n") == 12      # the six "done" lines of each run
+    # trajgen ins and compare count the messages they read on the same bar
+    for argv, desc in ((["ins", str(tmp_path / "c"), "-o", str(tmp_path / "i")], "ins:"),
+                       (["compare", str(tmp_path / "i")], "compare:")):
+        term = _Terminal()
+        monkeypatch.setattr(prog.sys, "stderr", term)
+        assert cli.main(argv) == 0
+        assert desc in term.text and "msg" in term.text, term.text
 
 
 # --- write_bag of windows -----------------------------------------------------------------

@@ -15,6 +15,8 @@ import re
 import sys
 import time
 
+from trajgen_ros.apps.progress import Progress
+from trajgen_ros.core.cost import DEFAULT_MAX_COST_S, WARN_COST_S
 from trajgen_ros.core.imu import INVERSIONS
 from trajgen_ros.core.strapdown import ALGORITHMS
 from trajgen_ros.core.validation import InputError
@@ -108,6 +110,10 @@ def build_parser():
                    help="truth rate [Hz], must divide the IMU rate (default: the scenario's)")
     g.add_argument("--start-time", type=_float("--start-time"), default=0.0,
                    help="ROS time [s] of the scenario start (default 0)")
+    g.add_argument("--max-cost-s", type=_positive_float("--max-cost-s"),
+                   default=DEFAULT_MAX_COST_S,
+                   help="refuse a scenario whose estimated computation exceeds this many "
+                        f"seconds (default {DEFAULT_MAX_COST_S:g})")
     g.add_argument("--split-duration-s", type=_positive_float("--split-duration-s"), default=None,
                    help="split the bag into files of at most this span [s] (one metadata.yaml "
                         "lists them)")
@@ -221,40 +227,10 @@ def build_parser():
 #: 12 MB, well below what the generator's own computation block holds.
 WRITE_WINDOW_SAMPLES = 1 << 13
 
-#: A progress bar shows once a command has run this long [s] (and only on a terminal).
-PROGRESS_DELAY_S = 3.0
-
-
-class _Progress:
-    """
-    A tqdm bar on stderr, made at the first update (when the total is known): shown on a
-    terminal only, and only once the command has run :data:`PROGRESS_DELAY_S`.  A context
-    manager (closes the bar, which leaves no line behind).
-    """
-
-    def __init__(self, desc, unit, t0):
-        self.desc, self.unit, self.t0, self.bar = desc, unit, t0, None
-
-    def __call__(self, n, total):
-        if self.bar is None:
-            from tqdm import tqdm
-            delay = max(0.0, PROGRESS_DELAY_S - (time.perf_counter() - self.t0))
-            self.bar = tqdm(total=total, unit=self.unit, desc=self.desc, file=sys.stderr,
-                            delay=delay, disable=not sys.stderr.isatty(), unit_scale=True,
-                            leave=False, dynamic_ncols=True)
-        self.bar.update(n)
-
-    def __enter__(self):
-        return self
-
-    def __exit__(self, *exc):
-        if self.bar is not None:
-            self.bar.close()
-
-
 def generate_bag(scenario, output, *, storage="mcap", inversion="exact", ideal=False, seed=0,
                  imu_rate_hz=None, truth_rate_hz=None, start_time=0.0, window_s=None,
-                 split_duration_s=None, split_size_mb=None, field="--output", progress=None):
+                 split_duration_s=None, split_size_mb=None, field="--output", progress=None,
+                 max_cost_s=DEFAULT_MAX_COST_S, announce=None):
     """
     Generate a scenario into a new bag, window by window (what ``trajgen generate`` runs).
 
@@ -281,6 +257,11 @@ def generate_bag(scenario, output, *, storage="mcap", inversion="exact", ideal=F
     progress : callable, optional
         ``progress(n, total)`` after each window is written: its number of IMU samples and
         the run's.
+    max_cost_s : float or None
+        Refuse a scenario whose estimated cost exceeds it (``core.cost``); None: no limit.
+    announce : callable, optional
+        ``announce(stream)`` once the stream is open, before the work (the CLI says there
+        how long a costly run will take).
 
     Returns
     -------
@@ -295,7 +276,10 @@ def generate_bag(scenario, output, *, storage="mcap", inversion="exact", ideal=F
 
     bag.check_output_path(output, field)        # fail before the work, not after
     stream = open_stream(scenario, inversion=inversion, ideal=ideal, seed=seed,
-                         imu_rate_hz=imu_rate_hz, truth_rate_hz=truth_rate_hz)
+                         imu_rate_hz=imu_rate_hz, truth_rate_hz=truth_rate_hz,
+                         max_cost_s=max_cost_s)
+    if announce is not None:
+        announce(stream)
     counts = {}
     last = {}
     if window_s is None:
@@ -318,18 +302,26 @@ def generate_bag(scenario, output, *, storage="mcap", inversion="exact", ideal=F
     return stream, counts, last.get("truth")
 
 
+def _announce_cost(stream):
+    """A costly run says how long it will take before it starts (stderr)."""
+    cost = stream.trajectory.cost
+    if cost.seconds > WARN_COST_S:
+        print(f"trajgen: note: {cost.describe()}", file=sys.stderr)
+
+
 def cmd_generate(args):
     from trajgen_ros.config import load_scenario
 
     t0 = time.perf_counter()
     sc = load_scenario(args.scenario)
-    with _Progress("generate", "sample", t0) as progress:
+    with Progress("generate", "sample", t0) as progress:
         stream, n, tr = generate_bag(sc, args.output, storage=args.storage,
                                      inversion=args.inversion, ideal=args.ideal, seed=args.seed,
                                      imu_rate_hz=args.imu_rate, truth_rate_hz=args.truth_rate,
                                      start_time=args.start_time, window_s=args.window_s,
                                      split_duration_s=args.split_duration_s,
-                                     split_size_mb=args.split_size_mb, progress=progress)
+                                     split_size_mb=args.split_size_mb, progress=progress,
+                                     max_cost_s=args.max_cost_s, announce=_announce_cost)
     print(f"scenario   {sc.name} ({stream.scenario.source or 'inline'})")
     print(f"duration   {stream.trajectory.duration:.3f} s, {len(stream.trajectory.pieces)} pieces "
           f"from {len(sc.segments)} segments")
@@ -360,11 +352,13 @@ def _describe(model):
 def cmd_ins(args):
     from trajgen_ros.apps.ins import ins_bag
 
-    res = ins_bag(args.input, args.output, algorithm=args.algorithm, source=args.source,
-                  gravity_model=args.gravity_model, earth_rate=args.earth_rate,
-                  second_order_rotation=args.second_order_rotation, gaps=args.gaps,
-                  max_gap_s=args.max_gap_s,
-                  imu_dt=1.0 / args.imu_rate if args.imu_rate else None, storage=args.storage)
+    with Progress("ins", "msg") as progress:
+        res = ins_bag(args.input, args.output, algorithm=args.algorithm, source=args.source,
+                      gravity_model=args.gravity_model, earth_rate=args.earth_rate,
+                      second_order_rotation=args.second_order_rotation, gaps=args.gaps,
+                      max_gap_s=args.max_gap_s,
+                      imu_dt=1.0 / args.imu_rate if args.imu_rate else None,
+                      storage=args.storage, progress=progress)
     print(f"ins        {args.algorithm}: {res.states} updates from {res.increments} increments "
           f"({args.source})")
     for note in res.report.messages():
@@ -377,7 +371,9 @@ def cmd_ins(args):
 
 def cmd_compare(args):
     from trajgen_ros.apps.compare import compare_bag
-    return compare_bag(args.bag, json_file=args.json_file, plot_dir=args.plot_dir)
+    with Progress("compare", "msg") as progress:
+        return compare_bag(args.bag, json_file=args.json_file, plot_dir=args.plot_dir,
+                           progress=progress)
 
 
 # ----------------------------------------------------------------------------- reindex

@@ -18,11 +18,12 @@ from trajgen_ros.core.stream import (PERIOD_SPACINGS, ImuInput, StampPairer, imu
                                      order_notes, unpaired_notes)
 from trajgen_ros.core.validation import InputError
 from trajgen_ros.io import messages as m
-from trajgen_ros.io.bag import WINDOW_MESSAGES, BagStream, WindowDecoder, stream_setup
+from trajgen_ros.io.bag import (WINDOW_MESSAGES, BagStream, WindowDecoder, message_total,
+                                stream_setup)
 
 
 def compare_bag(bag_path, *, json_file=None, plot_dir=None, out=None,
-                window=WINDOW_MESSAGES):
+                window=WINDOW_MESSAGES, progress=None):
     """
     Print the errors of the INS estimate in a bag against its truth; write JSON and plots.
 
@@ -44,6 +45,8 @@ def compare_bag(bag_path, *, json_file=None, plot_dir=None, out=None,
         Where to print (default ``sys.stdout``).
     window : int
         Messages read per window (the result does not depend on it).
+    progress : callable, optional
+        ``progress(n, total)`` after each window read (``apps.progress.Progress``).
 
     Returns
     -------
@@ -59,7 +62,7 @@ def compare_bag(bag_path, *, json_file=None, plot_dir=None, out=None,
     from trajgen_ros.core.evaluate import format_table
 
     out = out or sys.stdout
-    acc, notes = accumulate_errors(bag_path, window=window)
+    acc, notes = accumulate_errors(bag_path, window=window, progress=progress)
     summary = acc.summary()
     if notes:                           # what the reader skipped (unpaired messages)
         summary["reader_notes"] = list(notes)
@@ -167,7 +170,7 @@ class _ImuNotes:
         return out
 
 
-def accumulate_errors(bag_path, *, window=WINDOW_MESSAGES, plot_points=None):
+def accumulate_errors(bag_path, *, window=WINDOW_MESSAGES, plot_points=None, progress=None):
     """
     The errors of a bag's ``/ins/*`` against its ``/ground_truth/*``, read in windows.
 
@@ -186,7 +189,10 @@ def accumulate_errors(bag_path, *, window=WINDOW_MESSAGES, plot_points=None):
         truth = _NavStream(m.TOPIC_TRUTH_ODOM, m.TOPIC_TRUTH_FIX, setup, decode)
         ins = _NavStream(m.TOPIC_INS_ODOM, m.TOPIC_INS_FIX, setup, decode)
         imu = _ImuNotes(setup, firsts, decode)
+        total = message_total(stream)
         for msgs in stream.windows(size=window):
+            if progress is not None:
+                progress(len(msgs), total)
             by_topic = {}
             for topic, _, data in msgs:
                 by_topic.setdefault(topic, []).append(data)

@@ -27,6 +27,7 @@ from trajgen_ros.core.stream import (PERIOD_SPACINGS, ImuInput, StampPairer, imu
 from trajgen_ros.core.validation import InputError
 from trajgen_ros.io import messages as m
 from trajgen_ros.io.bag import (WINDOW_MESSAGES, BagStream, BagWriter, WindowDecoder,
+                                message_total,
                                 check_output_path, stream_setup)
 
 def _by_topic(window):
@@ -97,7 +98,7 @@ def _initial(truth, i, t_start, origin, start_ns):
 
 def ins_bag(input_bag, output_bag, *, algorithm, source="increments", gravity_model=None,
             earth_rate=None, second_order_rotation=False, gaps="error", max_gap_s=MAX_GAP_S,
-            imu_dt=None, storage="mcap", window=WINDOW_MESSAGES, out=None):
+            imu_dt=None, storage="mcap", window=WINDOW_MESSAGES, out=None, progress=None):
     """
     Run the INS over a bag and write the output bag, in windows.
 
@@ -120,6 +121,9 @@ def ins_bag(input_bag, output_bag, *, algorithm, source="increments", gravity_mo
         Messages read per window (the result does not depend on it).
     out : file, optional
         Where the notes are printed as they are known (default ``sys.stdout``).
+    progress : callable, optional
+        ``progress(n, total)`` after each window read: its messages and the bag's (None when
+        the bag's index does not say).
 
     Returns
     -------
@@ -179,7 +183,7 @@ def ins_bag(input_bag, output_bag, *, algorithm, source="increments", gravity_mo
             run = _Run(stream, setup, writer, keep, imu_topics, dt=dt, algorithm=algorithm,
                        model=model, second_order_rotation=second_order_rotation, gaps=gaps,
                        max_gap_s=max_gap_s)
-            result = run.go(window)
+            result = run.go(window, progress)
             writer.close()
         except BaseException:
             writer.close()
@@ -316,9 +320,12 @@ class _Run:
 
     # -- the loop
 
-    def go(self, window):
+    def go(self, window, progress=None):
         newest = None
+        total = message_total(self.stream)
         for msgs in self.stream.windows(size=window):
+            if progress is not None:
+                progress(len(msgs), total)
             grouped = _by_topic(msgs)
             for topic, (stamps, data) in grouped.items():
                 if topic in self.keep:

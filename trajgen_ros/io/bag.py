@@ -198,6 +198,12 @@ def read_raw(path, *, topics=None, field="bag"):
 WINDOW_MESSAGES = 16384
 
 
+def message_total(stream):
+    """Messages a :class:`BagStream` will read (its index's counts), or None if unknown."""
+    counts = list(stream.counts.values())
+    return None if not counts or any(c is None for c in counts) else int(sum(counts))
+
+
 class BagStream:
     """
     A bag read in time windows, with bounded memory: :meth:`windows` yields its messages in
