@@ -131,9 +131,13 @@ def test_every_field_has_unit_and_yaml_key_in_the_docstring(typ):
     cls = SEGMENT_TYPES[typ]
     assert dataclasses.is_dataclass(cls) and cls.__dataclass_params__.frozen
     doc = cls.__doc__
+    base = {fl.name for fl in dataclasses.fields(Segment)}
     for fl in dataclasses.fields(cls):
         assert fl.metadata["unit"], fl.name
-        if fl.name in ("index", "name"):
+        if fl.name in base:   # the base fields are documented once, in Segment
+            doc_of = Segment.__doc__
+            assert re.search(rf"^\s+{fl.name} :", doc_of, re.M), f"Segment.{fl.name}"
+            assert all(key in doc_of for key in fl.metadata["yaml"]), f"Segment.{fl.name}"
             continue
         assert re.search(rf"^\s+{fl.name} :", doc, re.M), f"{typ}.{fl.name} not documented"
         for key in fl.metadata["yaml"]:

@@ -9,6 +9,8 @@ imu_rate_hz: 100          # IMU sample rate [Hz], 1 .. 2000
 truth_rate_hz: 100        # ground-truth rate [Hz], must divide imu_rate_hz
 gravity_model: wgs84      # wgs84 (Somigliana normal gravity) | paper (eq. 19)
 earth_rate: true          # include Earth rotation (REP-145 gyros measure it)
+joins: smooth             # smooth: every rate and acceleration change blended over the segment's
+                          # transition_s (default 2 s), C3 rates | instant: steps, as in the paper
 body_axes: flu            # how body vectors in custom segments are typed: flu | rfu
 imu_errors: tactical      # ideal | navigation | tactical | industrial_mems | consumer_mems | {preset:, gyro:, accel:}
 segments:

@@ -163,6 +163,8 @@ def exact_increments_rfu(traj, t_samples, dt, *, points=CHEB_POINTS, wr=CHEB_WR,
     edges = _edges(t_samples, dt, t_start)
     start, length, k, piece = _subintervals_edges(traj, edges)
     bandwidth = np.array([pc.bandwidth() for pc in traj.pieces])
+    rate_floor = 8.0 * np.finfo(float).eps * np.array([getattr(pc, "rate_peak", float)()
+                                                       for pc in traj.pieces])
     r_max = np.minimum(0.5 * CHEB_MAX_CELL, wr / np.maximum(bandwidth, 1e-300))
     # sub-intervals longer than a cell (low rates, fast motion) are cut into equal panels
     n_pan = np.maximum(1, np.ceil(length / (2.0 * r_max[piece]))).astype(int)
@@ -174,7 +176,7 @@ def exact_increments_rfu(traj, t_samples, dt, *, points=CHEB_POINTS, wr=CHEB_WR,
         bad = []
         for sl in _cell_chunks(piece, per_cell, chunk):
             bad.append(_cheb_chunk(traj, bandwidth, start[sl], length[sl], k[sl], piece[sl],
-                                   per_cell[sl], points, out))
+                                   per_cell[sl], points, out, rate_floor=rate_floor))
         bad = np.concatenate(bad)
         if not bad.any():
             break
@@ -230,10 +232,12 @@ def _cell_chunks(piece, per_cell, chunk):
 
 
 def _cheb_chunk(traj, bandwidth, start, length, k, piece, per_cell, points, out,
-                accept=False):
+                accept=False, rate_floor=None):
     """
     Fit, check and integrate the cells of one chunk; add the good cells' integrals to
     ``out`` (rows ``k``).  Returns the mask of sub-intervals in cells that failed.
+    ``rate_floor`` (per piece, rad/s): the rounding noise of the rate values where their
+    terms cancel, allowed in the rates' tail on top of the relative bound.
     """
     cell, new_cell = _cell_ids(piece, per_cell)
     first = np.flatnonzero(new_cell)
@@ -263,7 +267,8 @@ def _cheb_chunk(traj, bandwidth, start, length, k, piece, per_cell, points, out,
         for g in (slice(0, 3), slice(3, 6)):
             tail = np.abs(coef[:, -2:, g]).max(axis=(1, 2))
             scale = np.abs(values[:, :, g]).max(axis=(1, 2))
-            ok &= tail <= (CHEB_TAIL + noise) * scale
+            floor = rate_floor[piece[first]] if rate_floor is not None and g.start == 0 else 0.0
+            ok &= tail <= (CHEB_TAIL + noise) * scale + floor
     good = ok[cell]
     c = cell[good]
     # not clipped to [-1, 1]: the rounding of ``mid`` leaves the cell's ends a rounding

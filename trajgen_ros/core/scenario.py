@@ -10,6 +10,12 @@ path and the value, e.g. ``segments[3].bank_deg: must be in (-90, 90), got 95``.
 Numbers may be written literally or as simple arithmetic on numbers and ``pi``
 (``0.2*pi``, ``0.5*pi/180*10``, see :mod:`~trajgen_ros.core.fields`).  Each segment is
 parsed by the class registered for its ``type`` (:mod:`~trajgen_ros.core.segments`).
+
+``joins: instant`` (default, the paper's motion: angular rate and acceleration step
+between and inside segments) or ``joins: smooth``: every such change is blended over the
+segment's ``transition_s`` (default 2 s) by a smooth step whose first three derivatives
+vanish at its ends (:func:`~trajgen_ros.core.motion.step_profile`), the stated end states
+(bank, heading change, height change, speed) kept exactly.
 """
 
 import math
@@ -20,6 +26,7 @@ import numpy as np
 
 from .fields import DEG, Fields, to_float
 from .segments import parse_segment
+from .segments.base import JOINS
 from .segments.common import PLAUSIBLE
 from .validation import InputError
 
@@ -53,6 +60,7 @@ class Scenario:
     description: str = ""
     notes: str = ""
     source: str = ""
+    joins: str = "instant"   #: "instant" (rate steps, the paper) | "smooth" (blended)
 
     @property
     def known_duration(self):
@@ -102,17 +110,19 @@ def parse_scenario(data, *, name="scenario", source=""):
     earth_rate = f.boolean("earth_rate", True)
     axes = f.choice("body_axes", ("flu", "rfu"), "flu")
     errs = f.raw("imu_errors", None)
+    joins = f.choice("joins", JOINS, "instant")
     segs_raw = f.raw("segments")
     if not isinstance(segs_raw, list) or not segs_raw:
         raise InputError("segments", "must be a non-empty list of segments", segs_raw)
     if len(segs_raw) > 10_000:
         raise InputError("segments", "at most 10000 segments", len(segs_raw))
-    segs = tuple(parse_segment(s, i, body_axes=axes) for i, s in enumerate(segs_raw))
+    segs = tuple(parse_segment(s, i, body_axes=axes, joins=joins)
+                 for i, s in enumerate(segs_raw))
     f.finish()
     sc = Scenario(name=nm, lat0=lat0, lon0=lon0, h0=h0, euler0=(psi0, th0, ga0), v0_n=v0,
                   imu_rate_hz=imu_rate, truth_rate_hz=truth_rate, gravity_model=grav,
                   earth_rate=earth_rate, body_axes=axes, segments=segs, imu_errors=errs,
-                  description=desc, notes=notes, source=source)
+                  description=desc, notes=notes, source=source, joins=joins)
     # durations of turn / pitch segments depend on the state; Trajectory checks the total.
     return sc
 

@@ -2,9 +2,11 @@
 
 from dataclasses import dataclass, field
 
-from ..motion import EulerPiece, NoseVelocity
+import numpy as np
+
+from ..motion import EulerPiece, NoseVelocity, profile_integral
 from .base import Segment, register
-from .common import DURATION, ZERO, Quantity
+from .common import DURATION, ZERO, Quantity, ramp
 
 ACCEL = Quantity("accel_mps2", "m/s^2", lo=-1e3, hi=1e3)
 
@@ -15,6 +17,10 @@ class Accelerate(Segment):
     """
     Constant attitude, constant acceleration along the nose (paper eq. 2): the velocity
     at the start is kept and ``accel * tau`` along the nose added to it.
+
+    With smooth joins the acceleration is ramped in and out (:func:`~.common.ramp`): the
+    speed gain stays ``accel * duration`` exactly, the segment lasting ``duration + tr``
+    (``tr = min(transition, duration)``).
 
     Attributes
     ----------
@@ -34,6 +40,18 @@ class Accelerate(Segment):
         return cls(**ctx.common, duration=DURATION.read(f), accel=ACCEL.read(f))
 
     def pieces(self, state, gravity_model):
+        if self.transition is not None:
+            return self._smooth_pieces(state)
         pc = EulerPiece(self.duration, state.euler, (ZERO, ZERO, ZERO), "accelerate")  # (eq. 2)
         pc.velocity_model = NoseVelocity(0.0, self.accel, state.v_n)
         return [pc]
+
+    def _smooth_pieces(self, state):
+        out, gained = [], 0.0
+        for T, accel, _ in ramp(self.accel, self.duration, self.transition):
+            pc = EulerPiece(T, state.euler, (ZERO, ZERO, ZERO), "accelerate")
+            pc.blended = True
+            pc.velocity_model = NoseVelocity(gained, 0.0, state.v_n, accel_profile=accel)
+            gained += float(profile_integral(accel, np.array([T]))[0])
+            out.append(pc)
+        return out

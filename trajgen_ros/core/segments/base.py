@@ -26,11 +26,15 @@ class ParseContext:
         The segment's optional ``name``.
     body_axes : {"flu", "rfu"}
         How the scenario types body-frame vectors.
+    transition : float or None
+        The segment's blend time [s] with the scenario's ``joins: smooth``; None with
+        ``joins: instant``.
     """
 
     index: int
     name: str = None
     body_axes: str = "flu"
+    transition: float = None
 
     @property
     def path(self):
@@ -40,7 +44,7 @@ class ParseContext:
     @property
     def common(self):
         """The :class:`Segment` base fields, as keyword arguments of a subclass."""
-        return {"index": self.index, "name": self.name}
+        return {"index": self.index, "name": self.name, "transition": self.transition}
 
 
 def meta(unit, yaml=(), bounds=""):
@@ -66,12 +70,18 @@ class Segment:
         Position in the scenario's list of segments.
     name : str or None
         The optional ``name`` given in the scenario.
+    transition : float or None
+        Blend time of the segment's rate and acceleration changes [s], YAML
+        ``transition_s`` in (0, 100] (default ``DEFAULT_TRANSITION_S``), with the
+        scenario's ``joins: smooth``; None with ``joins: instant`` (steps, as in the
+        paper).  A type that ignores it makes instant joins.
     """
 
     type: ClassVar[str] = ""
 
     index: int = field(default=0, metadata=meta("-", (), "position in the list"))
     name: str = field(default=None, metadata=meta("-", "name", "any string"))
+    transition: float = field(default=None, metadata=meta("s", "transition_s", "(0, 100]"))
 
     @property
     def path(self):
@@ -154,7 +164,16 @@ def register(cls):
     return cls
 
 
-def parse_segment(raw, index, *, body_axes="flu"):
+#: ``joins`` of a scenario: ``instant`` (rate and acceleration steps between and inside
+#: segments, the paper's motion) or ``smooth`` (every step blended over ``transition_s``).
+JOINS = ("instant", "smooth")
+#: Default ``transition_s`` [s] of a segment with ``joins: smooth``.
+DEFAULT_TRANSITION_S = 2.0
+#: Bounds of ``transition_s`` [s]: (0, MAX_TRANSITION_S].
+MAX_TRANSITION_S = 100.0
+
+
+def parse_segment(raw, index, *, body_axes="flu", joins="instant"):
     """
     Validate the YAML mapping of the segment at ``segments[index]``.
 
@@ -165,6 +184,10 @@ def parse_segment(raw, index, *, body_axes="flu"):
     index : int
     body_axes : {"flu", "rfu"}
         The scenario's ``body_axes``.
+    joins : {"instant", "smooth"}
+        The scenario's ``joins`` (:data:`JOINS`): with ``smooth`` the segment's
+        ``transition_s`` (default :data:`DEFAULT_TRANSITION_S`) is read; with ``instant``
+        giving one is an error.
 
     Returns
     -------
@@ -181,6 +204,14 @@ def parse_segment(raw, index, *, body_axes="flu"):
     name = f.raw("name")
     if name is not None and not isinstance(name, str):
         raise InputError(f.sub("name"), "must be a string", name)
-    seg = cls.parse(f, ParseContext(index=index, name=name, body_axes=body_axes))
+    transition = None
+    if joins == "smooth":
+        transition = f.number("transition_s", DEFAULT_TRANSITION_S, lo=0.0, lo_open=True,
+                              hi=MAX_TRANSITION_S)
+    elif f.has("transition_s"):
+        raise InputError(f.sub("transition_s"), "is only read with the scenario's joins: smooth "
+                         "(joins is instant)", f.raw("transition_s"))
+    seg = cls.parse(f, ParseContext(index=index, name=name, body_axes=body_axes,
+                                    transition=transition))
     f.finish()
     return seg

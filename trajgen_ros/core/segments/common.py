@@ -1,7 +1,8 @@
 """
 What several segment types share: the start state, quantities with their YAML keys and
 bounds, profile / duration / frequency parsing, the oscillation-cycle limits and the
-"along the nose, level" start check of vehicle manoeuvres.
+"along the nose, level" start check of vehicle manoeuvres, and the blends of smooth joins
+(:func:`ramp`, :func:`fade_spans`, :func:`faded`, :func:`euler_chain`).
 """
 
 import math
@@ -10,7 +11,8 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..fields import DEG, Fields, to_float
-from ..motion import Profile, Sinusoid
+from ..motion import (EulerPiece, Profile, Sinusoid, enveloped_profile, shift_profile,
+                      step_profile)
 from ..rotation import nose_n
 from ..validation import InputError
 from .base import meta
@@ -226,3 +228,86 @@ def nose_start(state, path, *, moving=None, level=None):
         if abs(state.euler[axis]) > 1e-9:
             raise InputError(path, message, round(math.degrees(state.euler[axis]), 9))
     return speed, perp
+
+
+# --------------------------------------------------------------------------- smooth joins
+
+def ramp(rate, span, transition):
+    """
+    A rate ramped from 0 to ``rate``, held and ramped back to 0 (smooth steps,
+    :func:`~trajgen_ros.core.motion.step_profile`) that integrates to ``rate * span``
+    exactly, as the same rate held for ``span`` seconds would.
+
+    Each ramp lasts ``tr = min(transition, span)`` and integrates to ``rate tr / 2``, so the
+    hold lasts ``span - tr`` and the whole ``span + tr``.
+
+    Parameters
+    ----------
+    rate : float
+        Full rate (SI).
+    span : float
+        Duration at full rate of the instant equivalent [s], > 0.
+    transition : float
+        Longest ramp [s], > 0.
+
+    Returns
+    -------
+    list of (float, Profile, str)
+        ``(duration, profile, part)`` of the ``ramp-up``, the ``hold`` (left out when
+        empty) and the ``ramp-down``.
+    """
+    tr = min(float(transition), float(span))
+    out = [(tr, step_profile(0.0, rate, tr), "ramp-up")]
+    if span - tr > 0.0:
+        out.append((span - tr, const(rate), "hold"))
+    out.append((tr, step_profile(rate, 0.0, tr), "ramp-down"))
+    return out
+
+
+def fade_spans(duration, transition):
+    """
+    Spans of a motion faded in and out within ``duration``: ``(T, fade, shift)`` with
+    ``fade`` "fade-in", None (full motion) or "fade-out" and ``shift`` the span's start in the
+    segment [s].  The fades last ``min(transition, duration / 2)``.
+    """
+    tr = min(float(transition), 0.5 * float(duration))
+    spans = [(tr, "fade-in", 0.0)]
+    if duration - 2.0 * tr > 0.0:
+        spans.append((duration - 2.0 * tr, None, tr))
+    spans.append((tr, "fade-out", duration - tr))
+    return spans
+
+
+def faded(profile, span):
+    """
+    ``profile`` (a function of the segment's time) over one span of :func:`fade_spans`,
+    in the span's own time: shifted to its start and, in a fade, times the smooth step
+    (:func:`~trajgen_ros.core.motion.enveloped_profile`; exact closed forms kept).
+    """
+    T, fade, shift = span
+    p = shift_profile(profile, shift) if shift else profile
+    if fade is None or (p.constant == 0.0 and not p.sines):
+        return p
+    return enveloped_profile(p, T, fade == "fade-in")
+
+
+def euler_chain(euler0, parts, label):
+    """
+    Euler pieces one after the other, each starting at the closed-form end angles of the
+    one before.
+
+    Parameters
+    ----------
+    euler0 : (3,) start angles [rad].
+    parts : list of (float, (Profile, Profile, Profile), str)
+        Duration [s], (yaw, pitch, roll) rate profiles and the part's name.
+    label : str
+        Prefix of the pieces' labels.
+    """
+    pieces, angles = [], tuple(euler0)
+    for T, profiles, part in parts:
+        pc = EulerPiece(T, angles, profiles, f"{label} {part}".strip())
+        pc.blended = True
+        pieces.append(pc)
+        angles = pc.end_euler()
+    return pieces

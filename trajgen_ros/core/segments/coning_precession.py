@@ -7,7 +7,7 @@ from ..motion import ConstVelocity, EulerPiece, Profile, Sinusoid
 from .base import Segment, register
 from .coning import CONE_ANGLE
 from .common import (DURATION, FREQUENCY, MAX_CYCLES_PER_SEGMENT, OMEGA, ZERO, Quantity,
-                     check_cycles, read_omega)
+                     check_cycles, euler_chain, fade_spans, faded, read_omega)
 
 PRECESSION_RATE = Quantity("precession_rate_rad_s", "rad/s", lo=-100, hi=100)
 
@@ -18,6 +18,11 @@ class ConingPrecession(Segment):
     """
     Coning whose axis precesses, at constant velocity (eq. 11, read as
     ``theta' = a w cos(w t) + c``, ``gamma' = a w sin(w t)``).
+
+    With smooth joins the motion is faded in and out within ``duration``
+    (:func:`~.common.fade_spans`: the rates (precession included) times the smooth step over
+    ``min(transition, duration / 2)`` at each end, still a constant plus sinusoids, so the
+    angles stay closed form); the segment starts and ends at rest.
 
     Attributes
     ----------
@@ -48,8 +53,14 @@ class ConingPrecession(Segment):
 
     def pieces(self, state, gravity_model):
         a, w, c = self.alpha, self.omega, self.precession_rate  # (eq. 11)
-        pc = EulerPiece(self.duration, state.euler,
-                        (ZERO, Profile(c, (Sinusoid(a * w, w, math.pi / 2),)),
-                         Profile(0.0, (Sinusoid(a * w, w, 0.0),))), "coning with precession")
-        pc.velocity_model = ConstVelocity(state.v_n)
-        return [pc]
+        rates = (ZERO, Profile(c, (Sinusoid(a * w, w, math.pi / 2),)),
+                 Profile(0.0, (Sinusoid(a * w, w, 0.0),)))
+        if self.transition is not None:
+            pieces = euler_chain(state.euler, [
+                (sp[0], tuple(faded(p, sp) for p in rates), sp[1] or "")
+                for sp in fade_spans(self.duration, self.transition)], "coning with precession")
+        else:
+            pieces = [EulerPiece(self.duration, state.euler, rates, "coning with precession")]
+        for pc in pieces:
+            pc.velocity_model = ConstVelocity(state.v_n)
+        return pieces

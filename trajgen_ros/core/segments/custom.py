@@ -9,7 +9,7 @@ from ..motion import (BodyAccelVelocity, ConstVelocity, EulerPiece, NavAccelVelo
 from ..validation import InputError
 from .base import Segment, meta, register
 from .common import (DURATION, MAX_BODY_ACCEL_CYCLES, MAX_CYCLES_PER_SEGMENT, MAX_PROFILE_ACCEL,
-                     MAX_PROFILE_RATE, parse_profile)
+                     MAX_PROFILE_RATE, fade_spans, faded, parse_profile)
 
 FRAMES = ("body", "nav")
 
@@ -22,6 +22,11 @@ class Custom(Segment):
     navigation frame, each axis a :class:`~trajgen_ros.core.motion.Profile` (a constant
     plus sinusoids ``{constant, sines: [{amplitude, frequency_hz | omega_rad_s,
     phase_deg}]}``, or a bare number for a constant).
+
+    With smooth joins every profile is faded in and out within ``duration``
+    (:func:`~.common.fade_spans`: times the smooth step over ``min(transition,
+    duration / 2)`` at each end, still a constant plus sinusoids, so the angles and a
+    navigation-frame velocity stay closed form); the segment starts and ends at rest.
 
     Attributes
     ----------
@@ -76,11 +81,26 @@ class Custom(Segment):
                    accel=accel)
 
     def pieces(self, state, gravity_model):
+        if self.transition is not None:
+            return self._smooth_pieces(state)
         pc = EulerPiece(self.duration, state.euler, self.euler_rates, "custom")
-        if all(pr.constant == 0.0 and not pr.sines for pr in self.accel):
-            pc.velocity_model = ConstVelocity(state.v_n)
-        elif self.accel_frame == "nav":
-            pc.velocity_model = NavAccelVelocity(state.v_n, self.accel)
-        else:
-            pc.velocity_model = BodyAccelVelocity(state.v_n, self.accel, pc)
+        pc.velocity_model = self._velocity(pc, state.v_n, self.accel)
         return [pc]
+
+    def _velocity(self, pc, v0, accel):
+        if all(pr.constant == 0.0 and not pr.sines for pr in accel):
+            return ConstVelocity(v0)
+        if self.accel_frame == "nav":
+            return NavAccelVelocity(v0, accel)
+        return BodyAccelVelocity(v0, accel, pc)
+
+    def _smooth_pieces(self, state):
+        pieces, euler, v_n = [], state.euler, state.v_n
+        for sp in fade_spans(self.duration, self.transition):
+            pc = EulerPiece(sp[0], euler, tuple(faded(p, sp) for p in self.euler_rates),
+                            f"custom {sp[1] or ''}".strip())
+            pc.blended = True
+            pc.velocity_model = self._velocity(pc, v_n, tuple(faded(p, sp) for p in self.accel))
+            euler, v_n = pc.end_euler(), pc.end_velocity()
+            pieces.append(pc)
+        return pieces

@@ -5,7 +5,8 @@ from dataclasses import dataclass, field
 from ..fields import DEG
 from ..motion import EulerPiece, NoseVelocity
 from .base import Segment, register
-from .common import DURATION, HEADING_CHANGE, ZERO, Quantity, const, nose_start, require_nonzero
+from .common import (DURATION, HEADING_CHANGE, ZERO, Quantity, const, euler_chain, nose_start,
+                     ramp, require_nonzero)
 
 YAW_RATE = Quantity("yaw_rate_dps", "rad/s", lo=-3600, hi=3600, scale=DEG)
 
@@ -16,7 +17,9 @@ class FlatTurn(Segment):
     """
     Constant yaw rate at constant pitch and roll, the velocity turning with the nose.
 
-    Starts with the velocity along the nose (speed may be 0).
+    Starts with the velocity along the nose (speed may be 0).  With smooth joins the yaw
+    rate is ramped in and out (:func:`~.common.ramp`): the heading change stays
+    ``yaw_rate * duration`` exactly, the segment lasting ``duration + tr``.
 
     Attributes
     ----------
@@ -45,6 +48,13 @@ class FlatTurn(Segment):
 
     def pieces(self, state, gravity_model):
         speed, perp = nose_start(state, self.path)
+        if self.transition is not None:
+            parts = [(T, (p, ZERO, ZERO), part)
+                     for T, p, part in ramp(self.yaw_rate, self.duration, self.transition)]
+            pieces = euler_chain(state.euler, parts, "flat turn")
+            for pc in pieces:
+                pc.velocity_model = NoseVelocity(speed, 0.0, perp)
+            return pieces
         pc = EulerPiece(self.duration, state.euler, (const(self.yaw_rate), ZERO, ZERO),
                         "flat turn")
         pc.velocity_model = NoseVelocity(speed, 0.0, perp)

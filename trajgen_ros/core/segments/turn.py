@@ -8,8 +8,8 @@ from ..fields import DEG
 from ..motion import EulerPiece, NoseVelocity
 from ..validation import InputError
 from .base import Segment, register
-from .common import (DURATION, HEADING_CHANGE, PLAUSIBLE, ZERO, Quantity, const, nose_start,
-                     require_nonzero)
+from .common import (DURATION, HEADING_CHANGE, PLAUSIBLE, ZERO, Quantity, const, euler_chain,
+                     nose_start, ramp, require_nonzero)
 
 BANK = Quantity("bank_deg", "rad", lo=-90, hi=90, lo_open=True, hi_open=True, scale=DEG)
 ROLL_RATE = Quantity("roll_rate_dps", "rad/s", lo=0, lo_open=True, hi=3600, scale=DEG)
@@ -25,6 +25,15 @@ class Turn(Segment):
 
     Starts wings level with the velocity along the nose and speed V > 0.  Exactly one of
     ``heading_change`` and ``turn_duration`` is set; the other follows from the start state.
+
+    With smooth joins each rate is ramped in and out by smooth steps
+    (:func:`~.common.ramp`): the roll rate in both rolls (ramps of ``min(transition,
+    |bank| / roll_rate)``), so the bank is still exactly ``bank``; then, at constant bank,
+    the yaw rate from 0 to ``psi'`` and back (ramps of ``tr = min(transition, T)``, ``T``
+    the instant time in the bank), the constant-rate part lasting ``T - tr``, so the
+    heading change is still exactly ``psi' T`` (``heading_change``, or ``psi'
+    turn_duration``).  Roll and yaw never change together, as in the instant turn: the
+    body rate keeps its axis within every piece.
 
     Attributes
     ----------
@@ -79,6 +88,8 @@ class Turn(Segment):
         if t_turn is None:
             t_turn = self.heading_change / abs(psi_dot)
         sgn = math.copysign(1.0, bank)
+        if self.transition is not None:
+            return self._smooth_pieces(state, speed, perp, psi_dot)
         pieces = []
         roll_in = EulerPiece(t_roll, (psi0, th0, 0.0), (ZERO, ZERO, const(sgn * rate)), "roll-in")
         pieces.append(roll_in)  # (eq. 3)
@@ -88,6 +99,24 @@ class Turn(Segment):
         roll_out = EulerPiece(t_roll, (psi1, th0, bank), (ZERO, ZERO, const(-sgn * rate)),
                               "roll-out")
         pieces.append(roll_out)  # (eq. 5)
+        for pc in pieces:
+            pc.velocity_model = NoseVelocity(speed, 0.0, perp)
+        return pieces
+
+    def _smooth_pieces(self, state, speed, perp, psi_dot):
+        span = abs(self.bank) / self.roll_rate
+        sgn = math.copysign(1.0, self.bank)
+        if self.turn_duration is not None:
+            t_turn = self.turn_duration
+        else:
+            t_turn = self.heading_change / abs(psi_dot)
+        parts = [(T, (ZERO, ZERO, p), f"roll-in {part}")
+                 for T, p, part in ramp(sgn * self.roll_rate, span, self.transition)]  # (eq. 3)
+        parts += [(T, (p, ZERO, ZERO), "bank" if part == "hold" else f"bank yaw {part}")
+                  for T, p, part in ramp(psi_dot, t_turn, self.transition)]  # (eq. 4)
+        parts += [(T, (ZERO, ZERO, p), f"roll-out {part}")
+                  for T, p, part in ramp(-sgn * self.roll_rate, span, self.transition)]  # (eq. 5)
+        pieces = euler_chain(state.euler, parts, "")
         for pc in pieces:
             pc.velocity_model = NoseVelocity(speed, 0.0, perp)
         return pieces
