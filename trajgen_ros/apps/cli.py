@@ -1,8 +1,10 @@
 """
-``trajgen``: the offline commands (generate, ins, compare, reindex, paper, proof, demo).
+``trajgen``: the offline commands (generate, ins, compare, reindex, paper, proof, demo), and
+``play``, which plays a bag as live topics.
 
 The applications layer: calls core and io (and ``apps.compare``, ``apps.paper``, ``apps.proof``, ``apps.demo``),
-never rclpy (``demo`` starts the ROS nodes as processes).
+never rclpy itself (``demo`` starts the ROS nodes as processes; ``play`` runs the ``player``
+node, imported only then).
 Every bad input ends with one line ``trajgen: error: <field>: <message>, got <value>``
 on stderr and exit status 2, never a traceback.
 """
@@ -12,7 +14,6 @@ import math
 import re
 import sys
 import time
-from fractions import Fraction
 
 from trajgen_ros.core.imu import INVERSIONS
 from trajgen_ros.core.strapdown import ALGORITHMS
@@ -67,6 +68,16 @@ def _positive_float(name):
 
 def _float(name):
     return _number(name, positive=False)
+
+
+def _integer(name):
+    """argparse type: an integer (its range is checked by the command, as an InputError)."""
+    def conv(text):
+        try:
+            return int(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"{name}: must be an integer, got {text!r}") from None
+    return conv
 
 
 def _seed(text):
@@ -140,6 +151,55 @@ def build_parser():
     pr.add_argument("--quick", action="store_true",
                     help="shorter runs and 6 rates (the test suite's setting)")
 
+    pl = sub.add_parser("play", help="play a rosbag2 bag as live topics (the player node)")
+    pl.add_argument("bag", metavar="BAG", help="bag folder (or one .mcap / .db3 file)")
+    pl.add_argument("--rate", type=_float("--rate"), default=1.0,
+                    help="bag seconds per wall second; 0: as fast as reliable subscribers "
+                         "acknowledge (default 1)")
+    pl.add_argument("--clock", action="store_true", help="publish /clock")
+    pl.add_argument("--loop", action="store_true", help="play again and again")
+    pl.add_argument("--start-offset", type=_float("--start-offset"), default=0.0,
+                    help="start this many seconds into the bag (default 0)")
+    pl.add_argument("--duration", type=_float("--duration"), default=0.0,
+                    help="play this many seconds; 0: to the end (default)")
+    pl.add_argument("--topics", nargs="+", default=[], metavar="TOPIC",
+                    help="topics to play (default: every topic)")
+    pl.add_argument("--remap", action="append", default=[], metavar="FROM:=TO",
+                    help="publish topic FROM as TO (repeatable)")
+    pl.add_argument("--rebase", action="store_true",
+                    help="move every stamp so that the first message is at --start-time")
+    pl.add_argument("--start-time", type=_float("--start-time"), default=0.0,
+                    help="with --rebase: ROS time [s] of the first message (default 0)")
+    pl.add_argument("--qos-depth", type=int, default=0,
+                    help="history of the reliable publishers; 0 keeps all (default)")
+    pl.add_argument("--wait-for-subscriptions", type=int, default=0, metavar="N",
+                    help="start once N subscriptions matched (default: the discovery window)")
+    pl.add_argument("--discovery", type=_float("--discovery"), default=3.0,
+                    help="discovery window [s] before playing (default 3)")
+
+    mc = sub.add_parser("montecarlo", help="N runs under the IMU error model through one INS: "
+                                           "per-run rows, mean / sigma envelopes, figures")
+    mc.add_argument("scenario", help="scenario YAML file or shipped scenario name")
+    mc.add_argument("--runs", type=_integer("--runs"), required=True, help="number of runs N > 0")
+    mc.add_argument("--algorithm", choices=tuple(ALGORITHMS), required=True)
+    mc.add_argument("--workers", type=_integer("--workers"), default=None,
+                    help="local worker processes (default: the number of CPUs)")
+    mc.add_argument("--scheduler", default=None,
+                    help="address of a Dask scheduler: run there instead (needs the 'cluster' "
+                         "extra)")
+    mc.add_argument("--seed", type=_seed, default=0,
+                    help="root seed; run i draws from SeedSequence(seed).spawn(N)[i]")
+    mc.add_argument("--errors", default=None,
+                    help="IMU error preset instead of the scenario's imu_errors")
+    mc.add_argument("--imu-rate", type=_positive_float("--imu-rate"), default=None,
+                    help="IMU rate [Hz] (default: the scenario's)")
+    mc.add_argument("--points", type=_integer("--points"), default=None,
+                    help="points of the decimated time grid (default 201)")
+    mc.add_argument("--resume", nargs="?", const=True, default=False, metavar="DIR",
+                    help="continue the stopped campaign in DIR (or in the -o folder)")
+    mc.add_argument("-o", "--output", default=None,
+                    help="campaign folder (new or empty; required unless --resume DIR)")
+
     d = sub.add_parser("demo", help="the live pipeline end to end on the default scenario")
     d.add_argument("--scenario", default="default")
     d.add_argument("--time-scale", type=_float("--time-scale"), default=20.0)
@@ -185,53 +245,16 @@ def _describe(model):
 # ----------------------------------------------------------------------------- ins
 
 def cmd_ins(args):
-    from trajgen_ros.core import strapdown
-    from trajgen_ros.io import bag, messages
+    from trajgen_ros.apps.ins import ins_bag
 
-    imu_dt = 1.0 / args.imu_rate if args.imu_rate else None
-    contents = bag.read_bag(args.input, require=("truth", "imu"), field="IN_BAG", imu_dt=imu_dt)
-    bag.check_output_path(args.output, "--output")
-    meta = contents.metadata or {}
-    notes = list(contents.notes)
-    model = {}
-    for key, option, default, flag in (("gravity_model", args.gravity_model, "wgs84",
-                                        "--gravity-model"),
-                                       ("earth_rate", args.earth_rate, True, "--earth-rate")):
-        if option is not None:
-            model[key] = option
-            if key in meta and meta[key] != option:
-                notes.append(f"{key} {option} as given, not the metadata's {meta[key]}")
-        elif key in meta:
-            model[key] = meta[key]
-        else:
-            model[key] = default
-            notes.append(f"{key} {default} assumed (the bag does not say; {flag} sets it)")
-    for note in notes:
-        print(f"note       {note}")
-    if args.source == "imu" and "/imu/data_raw" not in contents.topics:
-        raise InputError("--input", "imu needs the topic /imu/data_raw, which the bag lacks", "imu")
-    if args.source == "increments" and contents.imu_source != "increments":
-        raise InputError("--input", "increments needs /imu/delta_theta and /imu/delta_velocity, "
-                         "which the bag lacks (it has /imu/data_raw: use --input imu)",
-                         "increments")
-    imu = contents.imu if args.source == "increments" or contents.imu_source == "data_raw" \
-        else bag.read_bag(args.input, field="IN_BAG", prefer_data_raw=True, imu_dt=imu_dt).imu
-    res = strapdown.run_ins(imu, initial=contents.truth, algorithm=args.algorithm,
-                            gravity_model=model["gravity_model"],
-                            earth_rate=bool(model["earth_rate"]),
-                            second_order_rotation=args.second_order_rotation, gaps=args.gaps,
-                            max_gap_s=args.max_gap_s)
-    start = Fraction(contents.start_time_ns, 10 ** 9)   # exact: a float loses ~100 ns at epoch scale
-    raw = bag.read_raw(args.input, field="IN_BAG")
-    keep = [enc for topic, enc in raw.items() if not topic.startswith("/ins/")]
-    topics = keep + messages.encode_ins(res.states, contents.origin, start_time=start,
-                                        frames=contents.frames)
-    bag.write_bag(args.output, topics, storage=args.storage, field="--output")
-    report = getattr(res, "report", None)
-    print(f"ins        {args.algorithm}: {len(res.states)} updates from {len(imu)} increments "
+    res = ins_bag(args.input, args.output, algorithm=args.algorithm, source=args.source,
+                  gravity_model=args.gravity_model, earth_rate=args.earth_rate,
+                  second_order_rotation=args.second_order_rotation, gaps=args.gaps,
+                  max_gap_s=args.max_gap_s,
+                  imu_dt=1.0 / args.imu_rate if args.imu_rate else None, storage=args.storage)
+    print(f"ins        {args.algorithm}: {res.states} updates from {res.increments} increments "
           f"({args.source})")
-    notes = report.messages() if hasattr(report, "messages") else ((str(report),) if report else ())
-    for note in notes:
+    for note in res.report.messages():
         print(f"note       {note}")
     print(f"bag        {args.output}")
     return 0
@@ -268,13 +291,64 @@ def cmd_proof(args):
     return proof.run(args.output, quick=args.quick)
 
 
+def cmd_montecarlo(args):
+    from trajgen_ros.apps import montecarlo
+    output = args.output
+    if isinstance(args.resume, str):
+        if output is not None and output != args.resume:
+            raise InputError("--resume", f"names another folder than --output {output}",
+                             args.resume)
+        output = args.resume
+    if output is None:
+        raise InputError("--output", "is required (or --resume DIR)", None, show_value=False)
+    return montecarlo.run(args.scenario, runs=args.runs, algorithm=args.algorithm,
+                          output=output, workers=args.workers, scheduler=args.scheduler,
+                          seed=args.seed, resume=bool(args.resume), errors=args.errors,
+                          imu_rate_hz=args.imu_rate,
+                          points=montecarlo.DEFAULT_POINTS if args.points is None else args.points)
+
+
 def cmd_demo(args):
     from trajgen_ros.apps import demo
     return demo.run_demo(scenario=args.scenario, time_scale=args.time_scale, output=args.output)
 
 
+# ----------------------------------------------------------------------------- play
+
+def play_arguments(args):
+    """The ``player`` node's command line for ``trajgen play`` options."""
+    params = {"bag": str(args.bag), "rate": float(args.rate), "publish_clock": args.clock,
+              "loop": args.loop, "start_offset_s": float(args.start_offset),
+              "duration_s": float(args.duration), "rebase_stamps": args.rebase,
+              "start_time": float(args.start_time), "qos_depth": args.qos_depth,
+              "wait_for_subscriptions": args.wait_for_subscriptions,
+              "discovery_s": float(args.discovery)}
+    argv = ["trajgen play", "--ros-args"]
+    for key, value in params.items():
+        text = ("true" if value else "false") if isinstance(value, bool) else value
+        argv += ["-p", f"{key}:={text}"]
+    if args.topics:
+        argv += ["-p", "topics:=[" + ",".join(f"'{t}'" for t in args.topics) + "]"]
+    for rule in args.remap:
+        if ":=" not in rule or not all(rule.split(":=", 1)):
+            raise InputError("--remap", "must be FROM:=TO", rule)
+        argv += ["-r", rule]
+    return argv
+
+
+def cmd_play(args):
+    from trajgen_ros.ros import player
+    for name, value in (("--qos-depth", args.qos_depth),
+                        ("--wait-for-subscriptions", args.wait_for_subscriptions)):
+        if value < 0:
+            raise InputError(name, "must be an integer >= 0", value)
+    player.open_bag(args.bag, field="BAG").close()     # a bad bag: one line, before ROS starts
+    return player.main(play_arguments(args))
+
+
 COMMANDS = {"generate": cmd_generate, "ins": cmd_ins, "compare": cmd_compare,
-            "reindex": cmd_reindex, "paper": cmd_paper, "proof": cmd_proof, "demo": cmd_demo}
+            "reindex": cmd_reindex, "paper": cmd_paper, "proof": cmd_proof, "demo": cmd_demo,
+            "play": cmd_play, "montecarlo": cmd_montecarlo}
 
 
 #: (command, argument) -> (how its path is checked before the command runs, field name)
@@ -284,7 +358,8 @@ PATH_ARGS = {
     ("compare", "json_file"): ("new_file", "--json"),
     ("compare", "plot_dir"): ("out_dir", "--plot"), ("reindex", "bag"): ("bag", "BAG"),
     ("paper", "output"): ("out_dir", "--output"), ("proof", "output"): ("out_dir", "--output"),
-    ("demo", "output"): ("out_dir", "--output"),
+    ("demo", "output"): ("out_dir", "--output"), ("play", "bag"): ("bag", "BAG"),
+    ("montecarlo", "output"): ("out_dir", "--output"),
 }
 
 

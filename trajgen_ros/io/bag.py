@@ -5,9 +5,12 @@ rosbag2 (version 9, mcap or sqlite3) writing and reading with rosbags; no rclpy.
   recorder) are :mod:`trajgen_ros.io.writer`'s, re-exported here with the names of
   :mod:`trajgen_ros.io.bagfiles` (storages, QoS, errors), so ``io.bag`` is the one import.
 - :func:`read_raw` returns every topic's timestamps and bytes; :func:`read_bag` decodes the
-  package's topics into NavStates / ImuSamples.  Both also read a bag cut short (a killed
-  recorder) as far as it is complete, through :mod:`trajgen_ros.io.recover`, and say what
-  they skipped.
+  package's topics into NavStates / ImuSamples.  :class:`BagStream` reads a bag in time
+  windows, in :func:`read_raw`'s order, with bounded memory (``trajgen ins`` and ``trajgen
+  compare``; :func:`stream_setup` and :class:`WindowDecoder` give it :func:`read_bag`'s checks,
+  origin, time zero and frames, and its error indices).  All of them also read a bag cut
+  short (a killed recorder) as far as it is complete, through :mod:`trajgen_ros.io.recover`,
+  and say what they skipped.
 - :func:`reindex` rebuilds such a bag in place (``trajgen reindex``).
 
 Every topic's offered QoS profiles are written into the bag metadata (``metadata.yaml`` and the
@@ -190,6 +193,165 @@ def read_raw(path, *, topics=None, field="bag"):
     return result
 
 
+#: Messages read per window by :class:`BagStream` (a few thousand per topic).
+WINDOW_MESSAGES = 16384
+
+
+class BagStream:
+    """
+    A bag read in time windows, with bounded memory: :meth:`windows` yields its messages in
+    the order :func:`read_raw` gives them -- by bag timestamp, ties in the order of the
+    topics and then of each topic's messages -- a window at a time.
+
+    A bag cut short is read as far as it is complete, as :func:`read_raw` does (one warning
+    logged, :attr:`recovery` says what was skipped).
+
+    Parameters
+    ----------
+    path : str or Path
+        A rosbag2 folder (or a single .mcap / .db3 file).
+    field : str
+        Field name for errors.
+
+    Attributes
+    ----------
+    topics : dict topic -> msgtype
+        Absolute names, in the order of the bag's connections.
+    counts : dict topic -> int or None
+        Message counts from the bag's index (None for a bag cut short: unknown before reading).
+    recovery : Recovery or None
+    late : int
+        Messages that came after a window with a later timestamp had been handed out (a split
+        bag whose files overlap in time, a recovered file written out of order); they are in
+        the next window, so their order differs from :func:`read_raw`'s.
+
+    Use as a context manager, or call :meth:`close`.
+    """
+
+    def __init__(self, path, *, field="bag"):
+        self.field = field
+        self.path, self._reader = _open_reader(path, field)
+        self._bag = None
+        self.recovery = None
+        self.late = 0
+        self.topics, self.counts, self._conns = {}, {}, {}
+        try:
+            if self._reader is None:
+                self._bag = _recover(self.path, field=field)
+                self.recovery = self._bag.recovery
+                LOG.warning("%s: %s is not a complete bag (`trajgen reindex` rebuilds it): %s",
+                            field, self.path, self.recovery.describe())
+                items = [(t.topic, t.msgtype, t, None) for t in self._bag.topics.values()]
+            else:
+                items = [(c.topic, c.msgtype, c, c.msgcount) for c in self._reader.connections]
+            for topic, msgtype, conn, count in items:
+                name = _abs(topic)
+                if name in self.topics and self.topics[name] != msgtype:
+                    raise InputError(name, "recorded with two message types",
+                                     f"{self.topics[name]}, {msgtype}")
+                self.topics.setdefault(name, msgtype)
+                self._conns.setdefault(name, []).append(conn)
+                if count is None or self.counts.get(name, 0) is None:
+                    self.counts[name] = None
+                else:
+                    self.counts[name] = self.counts.get(name, 0) + count
+        except BaseException:
+            self.close()
+            raise
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        self.close()
+
+    def close(self):
+        """Release the files (idempotent)."""
+        reader, self._reader = self._reader, None
+        bag, self._bag = self._bag, None
+        if reader is not None:
+            with suppress(*READ_ERRORS):
+                reader.close()
+        if bag is not None:
+            bag.close()
+
+    def _messages(self, names):
+        """(topic, bag timestamp, bytes) of ``names`` in storage order."""
+        try:
+            if self._bag is not None:
+                for t, ts, data in self._bag.messages():
+                    name = _abs(t.topic)
+                    if name in names:
+                        yield name, ts, data
+            else:
+                conns = [c for n in names for c in self._conns.get(n, ())]
+                if conns:
+                    for c, ts, data in self._reader.messages(connections=conns):
+                        yield _abs(c.topic), ts, bytes(data)
+        except InputError:
+            raise
+        except READ_ERRORS as err:
+            raise InputError(self.field, f"corrupt bag ({_one_line(err)})",
+                             str(self.path)) from None
+
+    def first(self, topics):
+        """
+        The first message (in :func:`read_raw`'s order) of each of ``topics`` that has one.
+
+        Returns
+        -------
+        dict topic -> bytes
+        """
+        names = [n for n in (_abs(t) for t in topics) if n in self.topics]
+        out = {}
+        if self._bag is None:
+            for name in names:                  # the index finds each topic's first message
+                for _, _, data in self._messages({name}):
+                    out[name] = data
+                    break
+            return out
+        best = {}                               # a recovered file: its order is the file's
+        for name, ts, data in self._messages(set(names)):
+            if name not in best or ts < best[name][0]:
+                best[name] = (ts, data)
+        return {n: d for n, (_, d) in best.items()}
+
+    def windows(self, topics=None, *, size=WINDOW_MESSAGES):
+        """
+        The messages of ``topics`` (default all) in windows of about ``size`` messages.
+
+        Each window holds every message whose timestamp is before the first timestamp of
+        the next window (so equal timestamps never straddle two windows), sorted as
+        :func:`read_raw` sorts them.
+
+        Yields
+        ------
+        list of (topic, timestamp_ns, bytes)
+        """
+        names = set(self.topics) if topics is None else {_abs(t) for t in topics}
+        rank = {n: i for i, n in enumerate(self.topics)}
+        buf = []
+        cut = None                               # timestamps before it were handed out
+
+        def sort(items):
+            items.sort(key=lambda x: (x[1], rank[x[0]]))     # stable: each topic's own order
+            return items
+
+        for item in self._messages(names):
+            if cut is not None and item[1] < cut:
+                self.late += 1
+            buf.append(item)
+            if len(buf) >= size:
+                newest = max(buf[-1][1], cut if cut is not None else buf[-1][1])
+                out = [x for x in buf if x[1] < newest]
+                if out:
+                    buf = [x for x in buf if x[1] >= newest]
+                    cut = newest
+                    yield sort(out)
+        if buf:
+            yield sort(buf)
+
+
 @dataclass(frozen=True)
 class BagContents:
     """
@@ -252,6 +414,126 @@ _DECODERS = {
 }
 
 
+def check_topics(topics, require, field, path):
+    """
+    The checks made before decoding: each of the package's topics has its type, the
+    ``require``-d groups are there (``imu``: the two increment topics or ``/imu/data_raw``).
+
+    Parameters
+    ----------
+    topics : mapping topic -> msgtype
+    require : iterable of {"truth", "ins", "imu"}
+    field : str
+    path : Path
+        For the errors.
+    """
+    have = ", ".join(sorted(topics)) or "none"
+    for topic, msgtype in topics.items():
+        want = m.MSGTYPES.get(topic)
+        if want is not None and msgtype != want:
+            raise InputError(topic, f"has type {msgtype}, expected {want}", str(path))
+    for group in sorted(require):
+        if group == "imu" and m.TOPIC_IMU in topics:
+            continue
+        for topic in _GROUPS[group]:
+            if topic not in topics:
+                raise InputError(field, f"has no topic {topic} (needed for the {group}; "
+                                 f"it has: {have})", str(path))
+
+
+@dataclass(frozen=True)
+class BagSetup:
+    """
+    What a reader takes from the metadata and the first message of each decoded topic.
+
+    Attributes
+    ----------
+    metadata : dict
+        ``/trajgen/metadata`` ({} if none).
+    origin : Origin or None
+        The metadata's, else from the first truth (or INS) fix and odom position.
+    start_time_ns : int
+        The metadata's, else the first stamp of the decoded topics.
+    frames : Frames
+    notes : list of str
+        The assumption made without metadata.
+    """
+
+    metadata: dict
+    origin: Origin
+    start_time_ns: int
+    frames: m.Frames
+    notes: list
+
+
+def bag_setup(info, dec):
+    """
+    :class:`BagSetup` from the metadata dict ``info`` ({} if none) and decoded topics ``dec``
+    (topic -> decoded fields; only each topic's first message is used).
+    """
+    notes = []
+    if info:
+        origin = m.metadata_origin(info)
+        start_ns = int(info["start_time_ns"])
+    else:
+        origin = None
+        for group in ("truth", "ins"):
+            if all(t in dec for t in _GROUPS[group]):
+                odom, fix = (dec[t] for t in _GROUPS[group])
+                origin = origin_from_fix(math.radians(fix["latitude"][0]),
+                                         math.radians(fix["longitude"][0]),
+                                         fix["altitude"][0], odom["position"][0])
+                break
+        firsts = [int(d["stamp"][0]) for d in dec.values()]
+        start_ns = min(firsts) if firsts else 0
+        notes.append("no /trajgen/metadata: the origin is taken from the first truth fix and "
+                     "odom position, time zero from the first stamp")
+    fr = dict(info.get("frames", {})) if info else {}
+    for topic, key, sub in ((m.TOPIC_TRUTH_ODOM, "map", "frame_id"),
+                            (m.TOPIC_TRUTH_ODOM, "base", "child_frame_id"),
+                            (m.TOPIC_IMU, "imu", "frame_id"), (m.TOPIC_DTHETA, "imu", "frame_id")):
+        if key not in fr and topic in dec:
+            fr[key] = dec[topic][sub]
+    frames = m.Frames(**{k: fr[k] for k in ("map", "base", "imu") if fr.get(k)})
+    return BagSetup(info, origin, start_ns, frames, notes)
+
+
+def stream_setup(stream, require, field):
+    """
+    :func:`check_topics` and :func:`bag_setup` of a :class:`BagStream` (from the first
+    messages only), and the decoded first message of each decoded topic.
+
+    Returns
+    -------
+    (BagSetup, dict topic -> decoded first message)
+    """
+    check_topics(stream.topics, require, field, stream.path)
+    first = stream.first([m.TOPIC_METADATA] + list(_DECODERS))
+    info = m.decode_metadata(first[m.TOPIC_METADATA]) if m.TOPIC_METADATA in first else {}
+    dec = {t: fn([first[t]], topic=t) for t, fn in _DECODERS.items() if t in first}
+    for group in sorted(set(require) & {"truth", "ins"}):
+        for topic in _GROUPS[group]:
+            if topic not in dec:
+                raise InputError(field, f"topic {topic} has no messages", str(stream.path))
+    return bag_setup(info, dec), dec
+
+
+class WindowDecoder:
+    """
+    Decodes the messages of one topic a window at a time (``_DECODERS``), an error naming
+    the message's index in its topic (not in the window).
+    """
+
+    def __init__(self):
+        self.seen = {}
+
+    def __call__(self, topic, blobs):
+        """Decoded fields of ``blobs``, the next messages of ``topic``."""
+        k = self.seen.get(topic, 0)
+        self.seen[topic] = k + len(blobs)
+        return _DECODERS[topic](blobs, topic=topic, first=k)
+
+
 def read_bag(path, *, require=(), field="bag", prefer_data_raw=False, imu_dt=None):
     """
     Read a bag of this package's topics back into NavStates / ImuSamples.
@@ -290,18 +572,7 @@ def read_bag(path, *, require=(), field="bag", prefer_data_raw=False, imu_dt=Non
     raw = read_raw(path, field=field)
     path = Path(path)
     have = ", ".join(sorted(raw)) or "none"
-    for topic, enc in raw.items():
-        want = m.MSGTYPES.get(topic)
-        if want is not None and enc.msgtype != want:
-            raise InputError(topic, f"has type {enc.msgtype}, expected {want}", str(path))
-    for group in sorted(require):
-        topics = _GROUPS[group]
-        if group == "imu" and m.TOPIC_IMU in raw:
-            continue
-        for topic in topics:
-            if topic not in raw:
-                raise InputError(field, f"has no topic {topic} (needed for the {group}; "
-                                 f"it has: {have})", str(path))
+    check_topics({t: e.msgtype for t, e in raw.items()}, require, field, path)
 
     def blobs(topic):
         return raw[topic].data if topic in raw else None
@@ -322,25 +593,10 @@ def read_bag(path, *, require=(), field="bag", prefer_data_raw=False, imu_dt=Non
             empty = next(t for t in _GROUPS[group] if t not in dec)
             raise InputError(field, f"topic {empty} has no messages", str(path))
 
-    if info:
-        origin = m.metadata_origin(info)
-        start_ns = int(info["start_time_ns"])
-    else:
-        origin = None
-        for group in ("truth", "ins"):
-            if pairs[group]:
-                odom, fix = (dec[t] for t in _GROUPS[group])
-                origin = origin_from_fix(math.radians(fix["latitude"][0]),
-                                           math.radians(fix["longitude"][0]),
-                                           fix["altitude"][0], odom["position"][0])
-                break
-        firsts = [int(d["stamp"][0]) for d in dec.values()]
-        start_ns = min(firsts) if firsts else 0
+    setup = bag_setup(info, dec)
+    origin, start_ns = setup.origin, setup.start_time_ns
 
-    navs, notes = {}, []
-    if not info:
-        notes.append("no /trajgen/metadata: the origin is taken from the first truth fix and "
-                     "odom position, time zero from the first stamp")
+    navs, notes = {}, list(setup.notes)
     for group in ("truth", "ins"):
         if pairs[group]:
             odom_t, fix_t = _GROUPS[group]
@@ -367,13 +623,7 @@ def read_bag(path, *, require=(), field="bag", prefer_data_raw=False, imu_dt=Non
         notes.append(f"IMU period {imu.dt!r} s assumed from the median stamp spacing (the bag "
                      "does not say; --imu-rate sets it)")
 
-    fr = dict(info.get("frames", {})) if info else {}
-    for topic, key, sub in ((m.TOPIC_TRUTH_ODOM, "map", "frame_id"),
-                            (m.TOPIC_TRUTH_ODOM, "base", "child_frame_id"),
-                            (m.TOPIC_IMU, "imu", "frame_id"), (m.TOPIC_DTHETA, "imu", "frame_id")):
-        if key not in fr and topic in dec:
-            fr[key] = dec[topic][sub]
-    frames = m.Frames(**{k: fr[k] for k in ("map", "base", "imu") if fr.get(k)})
+    frames = setup.frames
 
     return BagContents(path=path, topics={t: (e.msgtype, len(e)) for t, e in raw.items()},
                        metadata=info, origin=origin, start_time_ns=start_ns,

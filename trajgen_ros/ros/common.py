@@ -1,6 +1,6 @@
 """
-What the three nodes share: QoS profiles, message classes, the subscription that drains
-its backlog, the graph watch that notices the end of a stream, and the Jazzy lifecycle
+What the nodes share: QoS profiles, message classes, the raw subscription, the graph
+watch that notices the end of a stream, and the Jazzy lifecycle
 ``main``.  Parameters (declared, validated, ``--help``) are :mod:`trajgen_ros.ros.params`,
 re-exported here.
 
@@ -31,11 +31,12 @@ from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.signals import SignalHandlerOptions
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.utilities import remove_ros_args
 
 from trajgen_ros.core.validation import InputError
 from trajgen_ros.paths import check_input
-from trajgen_ros.ros.params import (Param, declare_parameters, help_text,  # noqa: F401
-                                    warn_unknown_overrides)
+from trajgen_ros.ros.params import (Param, command_line_overrides,  # noqa: F401
+                                    declare_parameters, help_text, warn_unknown_overrides)
 
 #: Exit status of a node stopped by bad parameters (the CLI's status for bad input).
 EXIT_BAD_INPUT = 2
@@ -201,37 +202,18 @@ DRAIN_LIMIT = 5000
 
 def drain_subscription(node, msg_type, topic, handle, qos, *, raw=True, limit=DRAIN_LIMIT):
     """
-    A subscription whose callback, after the message the executor took, takes every other
-    message already waiting (up to ``limit``) and hands each to ``handle`` in order.
+    A subscription handing each message to ``handle`` in order (``raw``: the CDR bytes).
 
-    The executor's per-message cost (a wait set per callback) would cap the message rate of a
-    Python node; taking the waiting messages in one go pays it once per batch, so the
-    recorder and the ins node keep up with accelerated playback.  Uses ``Subscription.handle.take_message``, the call the rclpy executor
-    itself makes.
+    rclpy offers no public call that takes the waiting backlog in one go; a node process
+    spins the ``EventsExecutor`` (:func:`run_node`), which takes what is waiting without a
+    wait set per message, and a reliable keep-all publisher waits for a subscriber that falls
+    behind instead of losing messages.  ``limit`` is kept for the callers and unused.
 
     Returns
     -------
     rclpy.subscription.Subscription
     """
-    box = []
-
-    def callback(msg):
-        handle(msg)
-        sub = box[0]
-        try:
-            with sub.handle:
-                take = sub.handle.take_message
-                for _ in range(limit):
-                    got = take(sub.msg_type, sub.raw)
-                    if got is None:
-                        break
-                    handle(got[0])
-        except Exception:   # the handle went away (shutdown): the executor's path still works
-            pass
-
-    sub = node.create_subscription(msg_type, topic, callback, qos, raw=raw)
-    box.append(sub)
-    return sub
+    return node.create_subscription(msg_type, topic, handle, qos, raw=raw)
 
 
 # --------------------------------------------------------------------------- graph
@@ -303,7 +285,12 @@ class TrajgenNode(Node):
         self._finished = False
         try:
             self.p = declare_parameters(self, self.PARAMS)
-            warn_unknown_overrides(self, self.PARAMS)
+            given = {q.name for q in parameter_overrides or ()}
+            if context is None:         # the global context: initialised from this command line
+                given |= command_line_overrides(
+                    _COMMAND_LINE[-1] if _COMMAND_LINE else sys.argv, name,
+                    self.get_namespace())
+            warn_unknown_overrides(self, self.PARAMS, given)
             self.setup()
         except BaseException:
             self.finish()
@@ -312,6 +299,29 @@ class TrajgenNode(Node):
 
     def setup(self):
         """Create publishers / subscriptions / timers from ``self.p``."""
+
+    #: Longest wall time [s] :meth:`settle` may take after a stop signal (0: none).
+    SETTLE_S = 0.0
+
+    def settle(self, spin_once):
+        """
+        After SIGINT / SIGTERM, before :meth:`finish`: take what is already waiting for this
+        node (``spin_once(timeout)`` runs one callback) until :meth:`busy` says nothing came
+        for a quiet spell, or :attr:`SETTLE_S` passed.  No-op unless ``SETTLE_S`` is set.
+        """
+        if self.SETTLE_S <= 0.0:
+            return
+        end = time.monotonic() + self.SETTLE_S
+        quiet_since, last = time.monotonic(), self.busy()
+        while time.monotonic() < end and time.monotonic() - quiet_since < 0.2:
+            spin_once(0.02)
+            now = self.busy()
+            if now != last:
+                quiet_since, last = time.monotonic(), now
+
+    def busy(self):
+        """A value that changes whenever the node handled a message (:meth:`settle`)."""
+        return 0
 
     def finish(self):
         """Release resources (idempotent); called before the node is destroyed."""
@@ -352,6 +362,23 @@ def _check_params_file(path):
             raise InputError("--params-file", f"{shape}; entry {str(node)[:40]!r} does not", path)
 
 
+def _executor():
+    """
+    The executor of a node process: rclpy's ``EventsExecutor`` (C++, takes every waiting
+    message without rebuilding a wait set per message, so a Python subscriber keeps up with
+    accelerated playback), else the ``SingleThreadedExecutor``.
+    """
+    try:
+        from rclpy.experimental import EventsExecutor
+    except ImportError:
+        return SingleThreadedExecutor()
+    return EventsExecutor()
+
+
+#: The command line :func:`run_node` initialised rclpy with (what its node was started with).
+_COMMAND_LINE = []
+
+
 def run_node(node_class, args=None, *, name=None, description=""):
     """
     Run one node in its own process until it is done, SIGINT or SIGTERM.
@@ -379,7 +406,18 @@ def run_node(node_class, args=None, *, name=None, description=""):
         parameters, the node's ``exit_code`` otherwise.
     """
     argv = list(sys.argv if args is None else args)
-    own = argv[1:argv.index("--ros-args")] if "--ros-args" in argv else argv[1:]
+    logger_name = name or node_class.__name__
+    try:
+        _check_ros_args(argv)      # before rcl parses a params file (a FIFO would block it)
+    except InputError as err:
+        print(f"[ERROR] [{logger_name}]: {err}", file=sys.stderr)
+        return EXIT_BAD_INPUT
+    try:
+        own = remove_ros_args(argv)[1:]
+    except RuntimeError as err:      # rclpy's RCLInvalidROSArgsError: a malformed --ros-args
+        rclpy.logging.get_logger(name or node_class.__name__).error(
+            "--ros-args: " + str(err).split(", at ")[0])
+        return EXIT_BAD_INPUT
     if "-h" in own or "--help" in own:
         try:
             print(help_text(name or node_class.__name__, node_class.PARAMS, description))
@@ -392,30 +430,27 @@ def run_node(node_class, args=None, *, name=None, description=""):
     def on_signal(signum, frame):
         stop.append(signum)
 
-    logger_name = name or node_class.__name__
     try:
-        _check_ros_args(argv)
-        try:
-            rclpy.init(args=argv, signal_handler_options=SignalHandlerOptions.NO)
-        except RuntimeError as err:      # rcl's RCLError: a params file it cannot parse, ...
-            text = " ".join(str(err).split())
-            text = text.split(", at /")[0].replace("failed to initialize rcl: ", "")
-            raise InputError("--ros-args", text, show_value=False) from None
-    except InputError as err:
-        print(f"[ERROR] [{logger_name}]: {err}", file=sys.stderr)
+        rclpy.init(args=argv, signal_handler_options=SignalHandlerOptions.NO)
+    except RuntimeError as err:      # rcl's RCLError: what the checks above did not foresee
+        text = " ".join(str(err).split())
+        text = text.split(", at /")[0].replace("failed to initialize rcl: ", "")
+        print(f"[ERROR] [{logger_name}]: --ros-args: {text}", file=sys.stderr)
         return EXIT_BAD_INPUT
+    _COMMAND_LINE[:] = [argv]
     previous = {s: signal.signal(s, on_signal) for s in (signal.SIGINT, signal.SIGTERM)}
     node = None
     code = 0
     try:
         node = node_class()
-        executor = SingleThreadedExecutor()
+        executor = _executor()
         executor.add_node(node)
         while rclpy.ok() and not node.done and not stop:
             executor.spin_once(timeout_sec=0.05)
         if stop:
             node.get_logger().info(f"{signal.Signals(stop[0]).name} received; stopping")
             node.stopped = True
+            node.settle(lambda timeout: executor.spin_once(timeout_sec=timeout))
         node.finish()
         code = node.exit_code
     except InputError as err:
