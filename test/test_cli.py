@@ -166,7 +166,8 @@ def test_ins_then_compare_json_and_plots(tmp_path, capsys, bags):
     s = json.loads(js.read_text())
     assert set(s) == {"attitude_error_rad", "velocity_error_mps", "position_error_m",
                       "attitude_error_by_axis_rad", "velocity_error_enu_mps",
-                      "position_error_enu_m", "duration_s", "samples"}
+                      "position_error_enu_m", "duration_s", "samples", "segments"}
+    assert [sp["type"] for sp in s["segments"]] == ["accelerate", "coning"]
     for key in ("attitude_error_rad", "velocity_error_mps", "position_error_m"):
         assert set(s[key]) == {"max", "rms", "final"}
         assert 0.0 <= s[key]["rms"] <= s[key]["max"] and s[key]["final"] <= s[key]["max"]

@@ -358,3 +358,68 @@ def test_smooth_default_navigates_three_orders_better():
     print("three_sample instant: attitude max", e_inst.attitude_rad.max(), "velocity max", v_inst)
     assert e_inst.attitude_rad.max() > 1000 * e3.attitude_rad.max()
     assert v_inst > 100 * vel.max()
+
+
+# --------------------------------------------------------------------------- attribution
+
+SMOOTH_SHORT = """\
+name: smooth_short
+origin: {lat_deg: 45.0, lon_deg: 10.0, h_m: 100.0}
+initial: {speed_mps: 10.0}
+joins: smooth
+gravity_model: paper
+imu_errors: ideal
+segments:
+  - {type: accelerate, duration_s: 2.0, accel_mps2: 1.0, transition_s: 1.0, name: speed up}
+  - {type: turn, bank_deg: 20, roll_rate_dps: 10, heading_change_deg: 20, transition_s: 1.0}
+  - {type: coning, duration_s: 3.0, cone_angle_deg: 1.0, frequency_hz: 1.0, transition_s: 1.0}
+"""
+
+
+def test_metadata_segments_and_compare_growth_per_segment(tmp_path, capsys):
+    """
+    The bag metadata lists each segment's name, type and span; ``compare --json`` adds the
+    error growth over each segment, which sums to the run's last error minus its first;
+    ``--plot`` draws the figures with the boundaries.
+    """
+    import json
+
+    from trajgen_ros.apps import cli
+    from trajgen_ros.io import bag as bagio
+
+    path = tmp_path / "s.yaml"
+    path.write_text(SMOOTH_SHORT)
+    src, est = tmp_path / "src", tmp_path / "est"
+    assert cli.main(["generate", str(path), "-o", str(src)]) == 0
+    assert cli.main(["ins", str(src), "-o", str(est), "--algorithm", "two_sample"]) == 0
+    meta = bagio.read_bag(src).metadata
+    traj = Trajectory(parse_scenario(__import__("yaml").safe_load(SMOOTH_SHORT)))
+    assert meta["segments"] == traj.segment_spans()
+    assert [(sp["name"], sp["type"]) for sp in meta["segments"]] == [
+        ("speed up", "accelerate"), (None, "turn"), (None, "coning")]
+    assert meta["segments"][0]["t0_s"] == 0.0
+    assert meta["segments"][-1]["t1_s"] == pytest.approx(traj.duration, abs=1e-12)
+    for a, b in zip(meta["segments"][:-1], meta["segments"][1:]):
+        assert a["t1_s"] == b["t0_s"]
+    js, plots = tmp_path / "c.json", tmp_path / "plots"
+    capsys.readouterr()
+    assert cli.main(["compare", str(est), "--json", str(js), "--plot", str(plots)]) == 0
+    s = json.loads(js.read_text())
+    segs = s["segments"]
+    assert [sp["type"] for sp in segs] == ["accelerate", "turn", "coning"]
+    # the growths add up to the last value minus the first (the first is 0: the INS
+    # starts on the truth), i.e. the final error
+    for key, total in (("attitude_rad", s["attitude_error_rad"]["final"]),
+                       ("velocity_mps", s["velocity_error_mps"]["final"]),
+                       ("position_m", s["position_error_m"]["final"])):
+        parts = [sp["growth"][key] for sp in segs]
+        print(key, parts, total)
+        assert sum(parts) == pytest.approx(total, rel=1e-9, abs=1e-18)
+    for axis in ("east", "north", "up"):
+        assert sum(sp["growth"]["velocity_enu_mps"][axis] for sp in segs) == pytest.approx(
+            s["velocity_error_enu_mps"][axis]["final"], rel=1e-9, abs=1e-18)
+    # the turn and the cone grow the attitude error; the straight acceleration barely
+    assert abs(segs[0]["growth"]["attitude_rad"]) < abs(segs[2]["growth"]["attitude_rad"])
+    for name in ("attitude", "attitude_euler", "velocity", "position"):
+        png = plots / f"{name}_error.png"
+        assert png.is_file() and png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"

@@ -61,6 +61,9 @@ def compare_bag(bag_path, *, json_file=None, plot_dir=None, out=None,
     out = out or sys.stdout
     acc, notes = accumulate_errors(bag_path, window=window)
     summary = acc.summary()
+    growth = getattr(acc, "segment_growth", None)
+    if growth is not None and growth.spans:
+        summary["segments"] = growth.result()
     if notes:                           # what the reader skipped (unpaired messages)
         summary["reader_notes"] = list(notes)
         for note in notes:
@@ -76,7 +79,8 @@ def compare_bag(bag_path, *, json_file=None, plot_dir=None, out=None,
         print(f"json       {json_file}", file=out)
     if plot_dir:
         try:
-            paths = plot_errors(acc.series(), plot_dir)
+            spans = growth.spans if growth is not None else None
+            paths = plot_errors(acc.series(), plot_dir, segments=spans)
         except OSError as exc:
             raise InputError("--plot", "cannot write the plots "
                              f"({exc.strerror or type(exc).__name__})", plot_dir) from None
@@ -186,6 +190,7 @@ def accumulate_errors(bag_path, *, window=WINDOW_MESSAGES, plot_points=None):
         truth = _NavStream(m.TOPIC_TRUTH_ODOM, m.TOPIC_TRUTH_FIX, setup, decode)
         ins = _NavStream(m.TOPIC_INS_ODOM, m.TOPIC_INS_FIX, setup, decode)
         imu = _ImuNotes(setup, firsts, decode)
+        acc.segment_growth = SegmentGrowth(setup.metadata.get("segments") or [])
         for msgs in stream.windows(size=window):
             by_topic = {}
             for topic, _, data in msgs:
@@ -196,15 +201,73 @@ def accumulate_errors(bag_path, *, window=WINDOW_MESSAGES, plot_points=None):
             if err is not None:
                 _check_finite(err)
                 acc.add(err)
+                acc.segment_growth.add(err)
         err = matcher.errors(final=True)
         if err is not None:
             _check_finite(err)
             acc.add(err)
+            acc.segment_growth.add(err)
     notes = list(setup.notes) + truth.notes() + ins.notes() + imu.notes()
     return acc, notes
 
 
-def plot_errors(err, out_dir, title=""):
+class SegmentGrowth:
+    """
+    The error growth over each segment of the bag's metadata (``segments``: name, type and
+    time span of each), accumulated window by window.
+
+    A segment's growth is the error at its last matched sample at or before its end minus
+    the same at its start (the first sample of the run for the first segment, the last
+    sample for the last), so the growths add up to the last value minus the first:
+    ``attitude_rad`` (rotation angle), ``velocity_mps`` and ``position_m`` (norms), and the
+    ENU components ``velocity_enu_mps``, ``position_enu_m``.
+    """
+
+    TOL = 1e-7
+
+    def __init__(self, spans):
+        self.spans = [dict(sp) for sp in spans]
+        #: the boundaries: each segment's start, the last one's end
+        self.bounds = np.array([sp["t0_s"] for sp in self.spans]
+                               + ([self.spans[-1]["t1_s"]] if self.spans else []), dtype=float)
+        self.values = [None] * len(self.bounds)
+        self.first = self.last = None
+
+    @staticmethod
+    def _value(err, i):
+        return np.concatenate([[err.attitude_rad[i], np.linalg.norm(err.velocity_mps[i]),
+                                np.linalg.norm(err.position_m[i])], err.velocity_mps[i],
+                               err.position_m[i]])
+
+    def add(self, err):
+        """One chunk of the error series (``core.evaluate.ErrorSeries``), in time order."""
+        if not self.spans or len(err.t) == 0:
+            return
+        if self.first is None:
+            self.first = self._value(err, 0)
+        self.last = self._value(err, len(err.t) - 1)
+        k = np.searchsorted(err.t, self.bounds + self.TOL, side="right") - 1
+        for b in np.nonzero(k >= 0)[0]:
+            self.values[b] = self._value(err, int(k[b]))
+
+    def result(self):
+        """A list of ``{"index", "name", "type", "t0_s", "t1_s", "growth": {...}}``."""
+        if self.first is None:
+            return []
+        vals = [v if v is not None else self.first for v in self.values]
+        vals[0], vals[-1] = self.first, self.last
+        out = []
+        for i, sp in enumerate(self.spans):
+            d = vals[i + 1] - vals[i]
+            out.append(dict(sp, growth={
+                "attitude_rad": float(d[0]), "velocity_mps": float(d[1]),
+                "position_m": float(d[2]),
+                "velocity_enu_mps": dict(zip(("east", "north", "up"), map(float, d[3:6]))),
+                "position_enu_m": dict(zip(("east", "north", "up"), map(float, d[6:9])))}))
+        return out
+
+
+def plot_errors(err, out_dir, title="", segments=None):
     """
     Per-axis attitude, velocity and position error plots (PNG).
 
@@ -216,6 +279,9 @@ def plot_errors(err, out_dir, title=""):
         Folder (created if missing).
     title : str
         Prefix of each plot's title.
+    segments : list of dict, optional
+        The metadata's ``segments``: each start is marked by a dotted line and the
+        segment's name (or type) written along it.
 
     Returns
     -------
@@ -245,6 +311,11 @@ def plot_errors(err, out_dir, title=""):
         fig, ax = plt.subplots(figsize=(8, 4))
         for k, lab in enumerate(labels):
             ax.plot(err.t, data[:, k], label=lab)
+        for sp in segments or ():
+            ax.axvline(sp["t0_s"], color="0.6", linestyle=":", linewidth=0.8)
+            ax.text(sp["t0_s"], 1.0, f" {sp.get('name') or sp['type']}", rotation=90,
+                    va="top", ha="left", fontsize=6, color="0.4",
+                    transform=ax.get_xaxis_transform())
         ax.set_xlabel("time [s]")
         ax.set_ylabel(f"{name.replace('_', ' ')} error [{unit}]")
         ax.set_title(f"{title} {name.split('_')[0]} error, {what} (estimate - truth)".strip())

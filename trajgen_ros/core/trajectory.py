@@ -102,6 +102,23 @@ class Trajectory:
         self.starts = np.array([pc.t0 for pc in self.pieces])
         self.breakpoints = np.append(self.starts, t)
 
+    def segment_spans(self):
+        """
+        Each segment's name, type and time span, in order: a list of dicts ``{"index",
+        "name", "type", "t0_s", "t1_s"}`` (``name`` None where the scenario gives none;
+        times [s] from the scenario start) -- what the bag metadata records so that errors
+        can be attributed to the motion that made them.
+        """
+        spans = []
+        for pc, index in zip(self.pieces, self.segment_of_piece):
+            if spans and spans[-1]["index"] == index:
+                spans[-1]["t1_s"] = float(pc.t0 + pc.T)
+                continue
+            seg = self.scenario.segments[index]
+            spans.append({"index": int(index), "name": seg.name, "type": seg.type,
+                          "t0_s": float(pc.t0), "t1_s": float(pc.t0 + pc.T)})
+        return spans
+
     def _check_length(self, t, where):
         if t * self.scenario.imu_rate_hz > MAX_IMU_SAMPLES:
             raise InputError(where, "the scenario is too long: duration x imu_rate_hz exceeds "

@@ -286,8 +286,9 @@ def encode_metadata(origin, *, start_time=0.0, imu_dt=None, frames=Frames(), sce
 
 def encode_generated(gen, *, start_time=0.0, frames=Frames()):
     """
-    Every topic of a generation run (``core.generate.Generated``), encoded: the metadata, the
-    truth and the IMU topics.  The one definition that ``trajgen generate`` and the generator
+    Every topic of a generation run (``core.generate.Generated``), encoded: the metadata (its
+    ``extra`` with ``segments``: each segment's index, name, type and span,
+    ``core.trajectory.Trajectory.segment_spans``), the truth and the IMU topics.  The one definition that ``trajgen generate`` and the generator
     node share, so that offline and live messages are the same bytes.
     """
     sc = gen.scenario
@@ -296,7 +297,8 @@ def encode_generated(gen, *, start_time=0.0, frames=Frames()):
         seed=gen.seed, inversion=gen.inversion,
         extra={"gravity_model": sc.gravity_model, "earth_rate": bool(sc.earth_rate),
                "imu_rate_hz": sc.imu_rate_hz, "truth_rate_hz": sc.truth_rate_hz,
-               "ideal": bool(gen.error_model.is_ideal)})
+               "ideal": bool(gen.error_model.is_ideal),
+               "segments": gen.trajectory.segment_spans()})
     return ([meta] + encode_truth(gen.truth, gen.origin, start_time=start_time, frames=frames)
             + encode_imu(gen.imu, start_time=start_time, frames=frames))
 

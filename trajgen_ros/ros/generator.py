@@ -157,7 +157,8 @@ def encode_window(stream, window, *, start_time, frames, metadata):
     The messages of one stream window as ``io.messages.encode_generated`` encodes a run
     (same bytes: every message is encoded on its own), the metadata only with ``metadata``.
     """
-    part = SimpleNamespace(scenario=stream.scenario, origin=stream.origin, imu=window.imu,
+    part = SimpleNamespace(scenario=stream.scenario, trajectory=stream.trajectory,
+                           origin=stream.origin, imu=window.imu,
                            truth=window.truth, seed=stream.seed, inversion=stream.inversion,
                            error_model=stream.error_model)
     return encode_run(part, start_time=start_time, frames=frames, metadata=metadata)
