@@ -140,7 +140,11 @@ def test_streamed_compare_equals_the_in_memory_errors(shipped, tmp_path, capsys)
         assert np.array_equal(series.euler_rad, whole.euler_rad)
     js = tmp_path / "s.json"
     assert cli.main(["compare", str(est), "--json", str(js)]) == 0
-    assert json.loads(js.read_text()) == json.loads(json.dumps(want))
+    got = json.loads(js.read_text())
+    spans = bag.read_bag(src).metadata["segments"]       # the bag's segments, with growth
+    assert [{k: v for k, v in sp.items() if k != "growth"} for sp in got.pop("segments")] \
+        == spans
+    assert got == json.loads(json.dumps(want))
     table = capsys.readouterr().out
     assert f"{want['samples']} samples over {want['duration_s']:.3f} s" in table
 
