@@ -284,7 +284,7 @@ def encode_metadata(origin, *, start_time=0.0, imu_dt=None, frames=Frames(), sce
                         np.array([info["start_time_ns"]], dtype=np.int64), [encode_string(text)])
 
 
-def _generated_metadata(scenario, origin, *, imu_dt, seed, inversion, error_model,
+def _generated_metadata(scenario, origin, trajectory, *, imu_dt, seed, inversion, error_model,
                         start_time, frames):
     """The ``/trajgen/metadata`` topic of a generation run (one message)."""
     return encode_metadata(
@@ -292,19 +292,23 @@ def _generated_metadata(scenario, origin, *, imu_dt, seed, inversion, error_mode
         seed=seed, inversion=inversion,
         extra={"gravity_model": scenario.gravity_model, "earth_rate": bool(scenario.earth_rate),
                "imu_rate_hz": scenario.imu_rate_hz, "truth_rate_hz": scenario.truth_rate_hz,
-               "ideal": bool(error_model.is_ideal)})
+               "ideal": bool(error_model.is_ideal),
+               "segments": trajectory.segment_spans()})
 
 
 def encode_generated(gen, *, start_time=0.0, frames=Frames()):
     """
-    Every topic of a generation run (``core.generate.Generated``), encoded: the metadata, the
-    truth and the IMU topics.  The one definition that ``trajgen generate`` and the generator
-    node share, so that offline and live messages are the same bytes; :func:`encode_window`
-    is the same for one window of a stream.
+    Every topic of a generation run (``core.generate.Generated``), encoded: the metadata (its
+    ``extra`` with ``segments``: each segment's index, name, type and span,
+    ``core.trajectory.Trajectory.segment_spans``), the truth and the IMU topics.  The one
+    definition that ``trajgen generate`` and the generator node share, so that offline and
+    live messages are the same bytes; :func:`encode_window` is the same for one window of a
+    stream.
     """
-    meta = _generated_metadata(gen.scenario, gen.origin, imu_dt=gen.imu.dt, seed=gen.seed,
-                               inversion=gen.inversion, error_model=gen.error_model,
-                               start_time=start_time, frames=frames)
+    meta = _generated_metadata(gen.scenario, gen.origin, gen.trajectory, imu_dt=gen.imu.dt,
+                               seed=gen.seed, inversion=gen.inversion,
+                               error_model=gen.error_model, start_time=start_time,
+                               frames=frames)
     return ([meta] + encode_truth(gen.truth, gen.origin, start_time=start_time, frames=frames)
             + encode_imu(gen.imu, start_time=start_time, frames=frames))
 
@@ -335,7 +339,8 @@ def encode_window(stream, window, *, start_time=0.0, frames=Frames()):
     list of EncodedTopic
     """
     if window.index == 0:
-        meta = _generated_metadata(stream.scenario, stream.origin, imu_dt=stream.dt,
+        meta = _generated_metadata(stream.scenario, stream.origin, stream.trajectory,
+                                   imu_dt=stream.dt,
                                    seed=stream.seed, inversion=stream.inversion,
                                    error_model=stream.error_model, start_time=start_time,
                                    frames=frames)
