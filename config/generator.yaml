@@ -14,6 +14,7 @@ generator:
     ideal: false                  # switch every sensor error off (trajgen generate --ideal); default: false
     imu_errors: ""                # sensor error preset overriding the scenario's: ideal | navigation | tactical | industrial_mems | consumer_mems; "" = the scenario's; default: ""
     seed: 0                       # [-] seed of the error model's random generator, >= 0; default: 0
+    max_cost_s: 120.0             # [s] refuse a scenario whose estimated computation (on the reference machine) exceeds this, > 0; default: 120.0
     map_frame: map                # frame of ground_truth/odom (ENU tangent plane at the origin); default: map
     base_frame: base_link         # body frame (FLU), odometry child frame; default: base_link
     imu_frame: imu_link           # frame of imu/data_raw, imu/delta_theta, imu/delta_velocity; default: imu_link

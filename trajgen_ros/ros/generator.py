@@ -65,6 +65,7 @@ from dataclasses import replace
 import numpy as np
 
 from trajgen_ros.io import messages as m
+from trajgen_ros.core.cost import DEFAULT_MAX_COST_S
 from trajgen_ros.core.generate import open_stream
 from trajgen_ros.io.cdr import Layout, to_bytes_list
 from trajgen_ros.ros.common import (Param, TrajgenNode, latched_qos, ros_name, run_node,
@@ -109,6 +110,8 @@ PARAMS = (
     Param("imu_errors", "", "Sensor error preset overriding the scenario's imu_errors; empty: "
           "the scenario's", choices=("",)),   # choices filled in from core.errors at import
     Param("seed", 0, "Seed of the error model's random generator", lo=0, hi=2 ** 63 - 1),
+    Param("max_cost_s", DEFAULT_MAX_COST_S, "Refuse a scenario whose estimated computation "
+          "exceeds this (seconds on the reference machine)", unit="s", lo=0.0, lo_open=True, hi=1e9),
     Param("map_frame", "map", "Frame of ground_truth/odom (ENU plane at the origin)",
           allow_empty=False),
     Param("base_frame", "base_link", "Body frame (FLU), child frame of the odometry",
@@ -253,7 +256,7 @@ class GeneratorNode(TrajgenNode):
         self.stream = open_stream(scenario, inversion=p["inversion"], ideal=p["ideal"],
                                   seed=p["seed"], imu_rate_hz=p["imu_rate_hz"] or None,
                                   truth_rate_hz=p["truth_rate_hz"] or None,
-                                  error_model=error_model)
+                                  error_model=error_model, max_cost_s=p["max_cost_s"])
         self.duration_s = float(self.stream.duration)
         # keep-all publishers (the default, and always at time_scale 0): publish blocks until
         # the reliable subscribers acknowledge -- back-pressure, no loss; or keep-last N
