@@ -78,6 +78,11 @@ setup(
         "plot": [
             "matplotlib",
         ],
+        # the peers of the benchmarks' rows (python -m benchmarks); pyins is not on PyPI:
+        # pip install git+https://github.com/nmayorov/pyins
+        "bench": [
+            "inu",
+        ],
     },
     zip_safe=False,
     entry_points={

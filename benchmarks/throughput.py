@@ -50,12 +50,20 @@ def _head(imu, seconds):
 
 
 def bench_ins_algorithms(quick, rows, checks):
-    """One row per algorithm: seconds per hour of 1 kHz data, compiled against Python."""
+    """
+    One row per algorithm: seconds per hour of 1 kHz data, compiled against Python.
+
+    Returns
+    -------
+    dict
+        Algorithm name -> ours [s per hour of 1 kHz data] (the peer rows reuse it).
+    """
     span = 2 * 60.0 if quick else HOUR_S
     imu, init = _stream(span)
     head = _head(imu, PYTHON_SPAN_S)
     kernel = prepare_kernel("auto")
     worst = 0.0
+    ours = {}
     for name in ALGORITHMS:
         t_ours, res = best_of(lambda: run_ins(imu, initial=init, algorithm=name, kernel=kernel),
                               1)
@@ -65,12 +73,14 @@ def bench_ins_algorithms(quick, rows, checks):
         worst = max(worst, float(np.max(rotation_angle_between(res.states.q_nb[:k],
                                                                ref.states.q_nb))),
                     float(np.max(np.abs(res.states.v_n[:k] - ref.states.v_n))))
-        rows.append(Row("ins", f"INS {name}, 1 h at 1 kHz", t_ours * HOUR_S / span,
+        ours[name] = t_ours * HOUR_S / span
+        rows.append(Row("ins", f"INS {name}, 1 h at 1 kHz", ours[name],
                         t_py * HOUR_S / PYTHON_SPAN_S, "s/h", False,
                         f"{kernel} loop on {span:g} s of coning at 1 kHz, scaled to 1 h; "
                         f"baseline: the same steps in Python on {PYTHON_SPAN_S:g} s, scaled"))
     checks["ins_compiled_agrees_with_python"] = {"ok": worst <= AGREEMENT, "kernel": kernel,
                                                  "tolerance": AGREEMENT, "max_diff": worst}
+    return ours
 
 
 def bench_generate_per_type(quick, rows):
