@@ -41,12 +41,23 @@ Rows
 
 6. throughput (:mod:`benchmarks.throughput`): the INS per algorithm on an hour of 1 kHz data,
    compiled loop against the same steps in Python; generation per segment type at 1 kHz.
-7. live: the generator at ``time_scale: 0`` against the fastest fixed time scale that the same
+7. peers (:mod:`benchmarks.peers`, the ``bench`` extra): generation per segment type against
+   inu ``mech_inv`` (forward-Euler rates, not exact) and pyins ``generate_imu``, the INS per
+   algorithm against pyins ``Integrator``; pyins is not on PyPI, its rows are skipped with
+   the line that installs it.
+8. scaling (:mod:`benchmarks.scaling`): peak RSS and time of ``trajgen generate --ideal``,
+   ``ins`` and ``compare`` at durations spanning 16x, with the fitted growth exponents; e2e:
+   ``trajgen generate`` at 1 kHz to mcap against rosbags writing as many pre-serialized
+   messages.
+9. startup (:mod:`benchmarks.startup`): the generator node's first message at a subscriber
+   after its process starts, a short and a 16x longer scenario.
+10. live: the generator at ``time_scale: 0`` against the fastest fixed time scale that the same
    subscribers (recorder and ins node, as processes) follow without loss
    (:mod:`benchmarks.live`); skipped with a message without rclpy.
 
-``--quick`` runs a short subset of the default scenario (one segment of each dynamic
-motion type, 3 s each) with fewer repeats.  Timings are the best of the repeats
+``--only GROUPS`` runs some row groups (:data:`GROUPS`).  ``--quick`` runs a short subset of
+the default scenario (one segment of each dynamic motion type, 3 s each) and shorter scaling,
+end-to-end and start-up runs, with fewer repeats.  Timings are the best of the repeats
 (``time.perf_counter``); the output ends with the time the run took, the JSON has each
 section's.
 
@@ -67,13 +78,16 @@ import numpy as np
 
 from benchmarks.common import INS_AGREEMENT, RATIO_MEANING, Row, bench_scenario
 from benchmarks.live import bench_live
+from benchmarks.peers import bench_peers_generate, bench_peers_ins
+from benchmarks.scaling import bench_end_to_end, bench_scaling
+from benchmarks.startup import bench_startup
 from benchmarks.throughput import bench_generate_per_type, bench_ins_algorithms
 from benchmarks.report import format_table, summary
 from benchmarks.rows import bench_bag, bench_encoding, bench_generate, bench_imu, bench_strapdown
 from trajgen_ros.core.generate import generate
 from trajgen_ros.core.validation import InputError
 
-__all__ = ["INS_AGREEMENT", "RATIO_MEANING", "Row", "run", "main"]
+__all__ = ["GROUPS", "INS_AGREEMENT", "RATIO_MEANING", "Row", "run", "main"]
 
 def _check_json_path(path):
     """Fail before the run, not after it, when ``--json FILE`` cannot be written."""
@@ -97,12 +111,29 @@ def parse_args(argv):
     p.add_argument("--quick", action="store_true",
                    help="a short subset of the default scenario, fewer repeats")
     p.add_argument("--json", metavar="FILE", help="also write the results as JSON to FILE")
+    p.add_argument("--only", metavar="SECTIONS", type=_sections, default=None,
+                   help="run only these row groups, comma separated (" + ", ".join(GROUPS)
+                   + "; default: all)")
     return p.parse_args(argv)
 
 
-def run(quick=False):
+#: The row groups, in run order (``--only`` picks some).
+GROUPS = ("encode", "imu", "ins", "generate", "ins_algorithms", "peers", "scaling", "e2e",
+          "startup", "live")
+
+
+def _sections(text):
+    names = [t.strip() for t in text.split(",") if t.strip()]
+    bad = [n for n in names if n not in GROUPS]
+    if bad or not names:
+        raise argparse.ArgumentTypeError(f"unknown row group {bad[0] if bad else text!r}; "
+                                         f"one of {', '.join(GROUPS)}")
+    return tuple(names)
+
+
+def run(quick=False, only=None):
     """
-    Run every benchmark.
+    Run every benchmark (or the row groups in ``only``, see :data:`GROUPS`).
 
     Returns
     -------
@@ -111,6 +142,7 @@ def run(quick=False):
     """
     repeat = 2 if quick else 4
     sc, label, short = bench_scenario(quick)
+    want = set(GROUPS if only is None else only)
     rows, checks, section_s = [], {}, {}
     clock = time.perf_counter()
 
@@ -121,26 +153,48 @@ def run(quick=False):
         clock = now
 
     gen = generate(sc, imu_rate_hz=100.0)
-    lap("setup")
-    with tempfile.TemporaryDirectory(prefix="trajgen_bench_") as tmp:
-        encoded, builder = bench_encoding(gen, repeat, rows, checks)
-        lap("encode")
-        bench_bag(gen, encoded, builder, repeat, Path(tmp), rows, checks)
-        lap("bag")
-    bench_imu(gen, repeat, rows, checks)
-    lap("imu")
-    bench_strapdown(gen, repeat, rows, checks)
-    lap("ins")
-    bench_generate(sc, short, (100.0, 1000.0), 1 if quick else 2, rows)
-    bench_generate_per_type(quick, rows)
-    lap("generate")
-    bench_ins_algorithms(quick, rows, checks)
-    lap("ins_algorithms")
     data = {"scenario": label, "duration_s": float(gen.trajectory.duration),
             "imu_samples_100hz": len(gen.imu), "truth_samples": len(gen.truth),
-            "repeat": repeat, "section_s": section_s}
-    bench_live(quick, rows, checks, data)
-    lap("live")
+            "repeat": repeat, "section_s": section_s, "groups": sorted(want)}
+    lap("setup")
+    if "encode" in want:
+        with tempfile.TemporaryDirectory(prefix="trajgen_bench_") as tmp:
+            encoded, builder = bench_encoding(gen, repeat, rows, checks)
+            lap("encode")
+            bench_bag(gen, encoded, builder, repeat, Path(tmp), rows, checks)
+            lap("bag")
+    if "imu" in want:
+        bench_imu(gen, repeat, rows, checks)
+        lap("imu")
+    if "ins" in want:
+        bench_strapdown(gen, repeat, rows, checks)
+        lap("ins")
+    if "generate" in want:
+        bench_generate(sc, short, (100.0, 1000.0), 1 if quick else 2, rows)
+        bench_generate_per_type(quick, rows)
+        lap("generate")
+    ins_hour = None
+    if "ins_algorithms" in want:
+        ins_hour = bench_ins_algorithms(quick, rows, checks)
+        lap("ins_algorithms")
+    if "peers" in want:
+        bench_peers_generate(quick, rows, data)
+        if ins_hour is None:
+            ins_hour = bench_ins_algorithms(quick, [], {})
+        bench_peers_ins(quick, ins_hour, rows, data)
+        lap("peers")
+    if "scaling" in want:
+        bench_scaling(quick, rows, data)
+        lap("scaling")
+    if "e2e" in want:
+        bench_end_to_end(quick, rows, data)
+        lap("e2e")
+    if "startup" in want:
+        bench_startup(quick, rows, data)
+        lap("startup")
+    if "live" in want:
+        bench_live(quick, rows, checks, data)
+        lap("live")
     return {"rows": rows, "checks": checks, "data": data}
 
 
@@ -153,7 +207,7 @@ def main(argv=None):
         print(f"trajgen bench: error: {err}", file=sys.stderr)
         return 2
     t0 = time.perf_counter()
-    result = run(args.quick)
+    result = run(args.quick, args.only)
     elapsed = time.perf_counter() - t0
     rows, checks = result["rows"], result["checks"]
     print(f"trajgen_ros bench ({'quick' if args.quick else 'default'}): "
@@ -162,7 +216,7 @@ def main(argv=None):
     print()
     print(format_table(rows))
     print()
-    print(summary(rows, checks))
+    print(summary(rows, checks, result["data"]))
     print(f"elapsed {elapsed:.1f} s")
     if args.json:
         doc = {"benchmark": "benchmarks", "quick": bool(args.quick),

@@ -23,9 +23,26 @@ def format_table(rows):
     return "\n".join(lines)
 
 
-def summary(rows, checks):
+def summary(rows, checks, data=None):
     imu = checks.get("imu_exact_more_accurate")
-    lines = []
+    data = data or {}
+    lines = [f"skipped: {s}" for s in data.get("skipped", ())]
+    for cmd, d in data.get("scaling", {}).items():
+        lines.append(f"growth exponent trajgen {cmd}: memory {d['memory_exponent']:.3f} "
+                     f"(target ~0: {'met' if d['memory_target_met'] else 'NOT met'}), time "
+                     f"{d['time_exponent']:.3f} (target 1.0 +- 0.1: "
+                     f"{'met' if d['time_target_met'] else 'NOT met'})")
+    if "end_to_end" in data:
+        e = data["end_to_end"]
+        lines.append(f"end to end: trajgen generate {e['ours_s']:.2f} s vs rosbags "
+                     f"{e['rosbags_s']:.2f} s = {e['ours_over_rosbags']:.2f}x (target <= "
+                     f"{e['target']:g}x: {'met' if e['target_met'] else 'NOT met'})")
+    if "startup" in data:
+        s = data["startup"]
+        lines.append("generator start-up: " + ", ".join(f"{v:.2f} s ({d} s scenario)" for d, v
+                                                        in s["latency_s"].items())
+                     + f" (target <= {s['target_s']:g} s: "
+                     f"{'met' if s['target_met'] else 'NOT met'})")
     if imu:
         orders = imu["orders_more_accurate"]
         lines.append(f"exact IMU increments cost {imu['cost_factor']:.3g}x the traditional "

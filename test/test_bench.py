@@ -25,7 +25,12 @@ if str(REPO) not in sys.path:           # benchmarks/ is a folder of the checkou
 
 from benchmarks import bench  # noqa: E402
 
-SECTIONS = {"encode", "bag", "imu", "ins", "generate", "live"}
+SECTIONS = {"encode", "bag", "imu", "ins", "generate", "live", "scaling", "e2e", "startup"}
+
+
+def _importable(name):
+    from benchmarks.peers import import_peer
+    return import_peer(name) is not None
 
 
 @pytest.fixture(scope="module")
@@ -45,7 +50,8 @@ def test_quick_run_succeeds_and_json_parses(quick_run):
     doc = json.loads(quick_run["json"].read_text(encoding="utf-8"))
     assert doc["quick"] is True
     assert doc["rows"], "no rows"
-    assert {r["section"] for r in doc["rows"]} == SECTIONS
+    peers = {"peers"} if _importable("inu") or _importable("pyins") else set()
+    assert {r["section"] for r in doc["rows"]} == SECTIONS | peers
 
 
 def test_every_row_positive_finite_and_ratio_is_the_documented_quotient(quick_run):
@@ -140,3 +146,115 @@ def test_the_readme_command_starts_from_the_checkout():
                           capture_output=True, text=True, timeout=60)
     assert proc.returncode == 0, proc.stderr
     assert proc.stdout.startswith("usage: python -m benchmarks [-h] [--quick] [--json FILE]")
+
+
+# --- the rows against the peers, the scaling, the start-up ----------------------------------------
+
+def test_peer_rows_per_segment_type_or_the_install_message(quick_run):
+    """inu: a row per segment type; pyins: rows per segment type and algorithm, or its skip line."""
+    from benchmarks.peers import PYINS_INSTALL
+    from benchmarks.common import QUICK_TYPES
+    doc = json.loads(quick_run["json"].read_text(encoding="utf-8"))
+    names = [r["name"] for r in doc["rows"] if r["section"] == "peers"]
+    skipped = doc["data"].get("skipped", [])
+    if _importable("inu"):
+        assert [n for n in names if n.endswith("vs inu mech_inv")] == [
+            f"generate {k} vs inu mech_inv" for k in QUICK_TYPES], names
+        assert all("forward-Euler" in r["note"] for r in doc["rows"]
+                   if r["name"].endswith("vs inu mech_inv"))
+    if _importable("pyins"):
+        assert len([n for n in names if n.endswith("vs pyins generate_imu")]) == len(QUICK_TYPES)
+        from trajgen_ros.core.strapdown import ALGORITHMS
+        assert [n for n in names if n.endswith("vs pyins Integrator")] == [
+            f"INS {a} vs pyins Integrator" for a in ALGORITHMS]
+    else:
+        assert not [n for n in names if "pyins" in n]
+        assert any(PYINS_INSTALL.split(" (")[0] in s for s in skipped), skipped
+        assert PYINS_INSTALL.split(" (")[0] in quick_run["stdout"]
+
+
+def test_pyins_absent_skips_with_the_install_line(monkeypatch, capsys):
+    """``import pyins`` failing: no pyins row, the message says how to install it."""
+    from benchmarks import peers
+    monkeypatch.setitem(sys.modules, "pyins", None)       # import pyins -> ImportError
+    monkeypatch.setitem(sys.modules, "inu", None)
+    rows, data = [], {}
+    peers.bench_peers_generate(True, rows, data)
+    peers.bench_peers_ins(True, {"three_sample": 1.0}, rows, data)
+    assert rows == []
+    out = capsys.readouterr().out
+    assert "pip install git+https://github.com/nmayorov/pyins" in peers.PYINS_INSTALL
+    assert len(data["skipped"]) == 3, data
+    assert sum("pip install git+https://github.com/nmayorov/pyins" in s
+               for s in data["skipped"]) == 2
+    assert "pip install -e '.[bench]'" in data["skipped"][0]
+    for s in data["skipped"]:
+        assert f"skipped: {s}" in out
+
+
+def test_growth_exponent_on_synthetic_data():
+    from benchmarks.scaling import growth_exponent
+    x = [1.0, 2.0, 4.0, 8.0, 16.0]
+    for p in (0.0, 0.5, 1.0, 2.0, -1.0):
+        assert growth_exponent(x, [3.7 * v ** p for v in x]) == pytest.approx(p, abs=1e-12)
+    # a constant plus a linear part: between 0 and 1, nearer 0 when the constant dominates
+    flat = growth_exponent(x, [100.0 + 0.1 * v for v in x])
+    assert 0.0 < flat < 0.02
+    # multiplicative noise of +-5 % alternating: the slope moves by less than log(1.05/0.95)/log(16)
+    noisy = growth_exponent(x, [v * (1.05 if i % 2 else 0.95) for i, v in enumerate(x)])
+    assert abs(noisy - 1.0) < math.log(1.05 / 0.95) / math.log(16.0)
+    with pytest.raises(ValueError):
+        growth_exponent([1.0], [1.0])
+    with pytest.raises(ValueError):
+        growth_exponent([1.0, 2.0], [1.0, 0.0])
+
+
+def test_run_measured_reports_the_childs_peak_rss(tmp_path):
+    """
+    A child that touches 300 MB peaks above that; one that touches nothing stays below, also
+    when this process is larger than 300 MB (its size is not the child's).
+    """
+    from benchmarks.scaling import run_measured
+    ballast = bytearray(400 * 2**20)        # noqa: F841 -- this process above 300 MB
+    big = [sys.executable, "-c", "b = bytearray(300 * 2**20); print('bench own time 0.5 s')"]
+    small = [sys.executable, "-c", "pass"]
+    rss_big, own, wall, out = run_measured(big, tmp_path)
+    rss_small, own_small, wall_small, _ = run_measured(small, tmp_path)
+    assert rss_big >= 300.0 > rss_small, (rss_big, rss_small)
+    assert own == 0.5 and own_small == wall_small > 0.0
+    with pytest.raises(RuntimeError, match="failed"):
+        run_measured([sys.executable, "-c", "raise SystemExit(3)"], tmp_path)
+
+
+def test_scaling_e2e_and_startup_rows(quick_run):
+    """Rows for each command at the longest against the shortest duration, exponents in data."""
+    from benchmarks import scaling
+    doc = json.loads(quick_run["json"].read_text(encoding="utf-8"))
+    names = [r["name"] for r in doc["rows"]]
+    lo, hi = scaling.QUICK_MINUTES[0], scaling.QUICK_MINUTES[-1]
+    assert hi / lo == 16.0
+    for label in ("trajgen generate --ideal", "trajgen ins", "trajgen compare"):
+        assert f"{label} peak RSS, {hi:g} vs {lo:g} min" in names
+        assert f"{label} time, {hi:g} vs {lo:g} min" in names
+    sc = doc["data"]["scaling"]
+    assert set(sc) == {"generate", "ins", "compare"}
+    for cmd, d in sc.items():
+        assert [r["minutes"] for r in d["runs"]] == list(scaling.QUICK_MINUTES)
+        assert d["memory_exponent"] == pytest.approx(scaling.growth_exponent(
+            [r["minutes"] for r in d["runs"]], [r["peak_rss_mb"] for r in d["runs"]]), abs=1e-12)
+        assert f"growth exponent trajgen {cmd}: memory" in quick_run["stdout"]
+    e2e = doc["data"]["end_to_end"]
+    assert e2e["imu_samples"] == int(scaling.E2E_QUICK_S * 1000)
+    assert e2e["messages"] > 3 * e2e["imu_samples"]
+    assert any(n.startswith("trajgen generate") and n.endswith("to mcap") for n in names)
+    st = doc["data"]["startup"]
+    assert set(st["latency_s"]) == {"30", "480"}
+    assert "generator first message, 480 vs 30 s scenario" in names
+
+
+def test_unknown_row_group_is_one_line_exit_2(capsys):
+    with pytest.raises(SystemExit) as err:
+        bench.parse_args(["--only", "encode,nope"])
+    assert err.value.code == 2
+    assert "unknown row group 'nope'" in capsys.readouterr().err
+    assert bench.parse_args(["--only", "scaling, e2e"]).only == ("scaling", "e2e")
