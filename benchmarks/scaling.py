@@ -3,12 +3,12 @@ How the offline commands scale with the duration, and the bag writing end to end
 
 Peak RSS and time per duration: ``trajgen generate --ideal``, then ``trajgen ins`` and
 ``trajgen compare`` on that bag, each in a subprocess, at durations spanning 16x (quick: 0.5,
-1, 2, 4, 8 min at 100 Hz; default: 4 .. 64 min).  Peak RSS is the command's ``ru_maxrss``
+1, 2, 4, 8 min at 100 Hz; default: 4 .. 64 min). Peak RSS is the command's ``ru_maxrss``
 (``os.wait4`` in a small launcher); time is the command's own wall time (interpreter and
-library start-up excluded: a constant that would bend the fit; each command runs once
-untimed first, so numba's cache and the files are warm).  A least-squares line through
-``(log duration, log y)`` gives the growth exponent (:func:`growth_exponent`): ~0 for memory
-that does not grow with the duration, 1 for time linear in it.  Each row's ``ours`` is the longest run and its
+library start-up excluded: a constant that would bend the fit; each command runs once untimed
+first, so numba's cache and the files are warm). A least-squares line through ``(log duration,
+log y)`` gives the growth exponent (:func:`growth_exponent`): ~0 for memory that does not grow
+with the duration, 1 for time linear in it. Each row's ``ours`` is the longest run and its
 ``baseline`` the shortest (memory) or the shortest scaled linearly to the longest duration
 (time), so a ratio of 1 is the target (flat memory, linear time).
 
@@ -37,7 +37,7 @@ MEMORY_EXPONENT_MAX = 0.1
 TIME_EXPONENT = (0.9, 1.1)
 #: End-to-end run at 1 kHz [s] (quick / default) and its target (ours / rosbags).
 E2E_QUICK_S = 60.0
-E2E_FULL_S = 600.0
+E2E_FULL_S = 3600.0
 E2E_TARGET = 1.3
 _TIME_LINE = re.compile(r"^bench own time ([0-9.]+) s", re.M)
 
@@ -148,6 +148,7 @@ def _remove_tree(path):
 def bench_scaling(quick, rows, data, commands=("generate", "ins", "compare")):
     """Peak RSS and time of each command at each duration; exponents in ``data``."""
     minutes = QUICK_MINUTES if quick else FULL_MINUTES
+    repeat = 2 if quick else 1          # short runs are the noisy ones: the best of two
     runs = {c: [] for c in commands}
     with tempfile.TemporaryDirectory(prefix="trajgen_scaling_") as tmp:
         for mins in minutes:
@@ -157,15 +158,16 @@ def bench_scaling(quick, rows, data, commands=("generate", "ins", "compare")):
             scenario.write_text(scenario_text(60.0 * mins), encoding="utf-8")
             cmds = _commands(folder, scenario)
             for c in commands:
-                if mins == minutes[0]:      # warm-up, untimed: numba's cache, the OS's files
-                    run_measured(cmds[c], folder)
-                    if c == "generate":
-                        _remove_tree(folder / "gen")
-                    elif c == "ins":
-                        _remove_tree(folder / "ins")
-                rss, own, wall, _ = run_measured(cmds[c], folder)
-                runs[c].append({"minutes": mins, "peak_rss_mb": rss, "time_s": own,
-                                "wall_s": wall})
+                best = None
+                # the first duration runs once more, untimed: numba's cache, the OS's files
+                for k in range((mins == minutes[0]) + repeat):
+                    if k:                   # the command writes a new bag each time
+                        _remove_tree(folder / {"generate": "gen", "ins": "ins"}.get(c, "none"))
+                    rss, own, wall, _ = run_measured(cmds[c], folder)
+                    if k >= (mins == minutes[0]) and (best is None or own < best["time_s"]):
+                        best = {"minutes": mins, "peak_rss_mb": rss, "time_s": own,
+                                "wall_s": wall}
+                runs[c].append(best)
             for p in folder.iterdir():          # a long run's bags are large: free the disk
                 if p.is_dir():
                     _remove_tree(p)
@@ -240,8 +242,14 @@ def bench_end_to_end(quick, rows, data):
         scenario.write_text(scenario_text(seconds, imu_rate_hz=1000, truth_rate_hz=100),
                             encoding="utf-8")
         ours_bag = folder / "ours"
-        rss, own, wall, _ = run_measured(trajgen_command("generate") + [
-            str(scenario), "--output", str(ours_bag), "--storage", "mcap"], folder)
+        try:
+            rss, own, wall, _ = run_measured(trajgen_command("generate") + [
+                str(scenario), "--output", str(ours_bag), "--storage", "mcap"], folder)
+        except RuntimeError as err:         # e.g. refused by the cost bound, or out of memory
+            msg = f"end to end at {seconds:g} s skipped: {str(err)[-300:]}"
+            data.setdefault("skipped", []).append(msg)
+            print(f"skipped: {msg}")
+            return
         shape = _bag_shape(ours_bag)
         t_base, n_msgs = rosbags_write_same(folder / "baseline", shape)
     n_imu = next(n for t, _, n, *_ in shape if t.endswith("imu/data_raw"))

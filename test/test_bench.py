@@ -162,6 +162,8 @@ def test_peer_rows_per_segment_type_or_the_install_message(quick_run):
             f"generate {k} vs inu mech_inv" for k in QUICK_TYPES], names
         assert all("forward-Euler" in r["note"] for r in doc["rows"]
                    if r["name"].endswith("vs inu mech_inv"))
+    else:
+        assert any("pip install -e '.[bench]'" in s for s in skipped), skipped
     if _importable("pyins"):
         assert len([n for n in names if n.endswith("vs pyins generate_imu")]) == len(QUICK_TYPES)
         from trajgen_ros.core.strapdown import ALGORITHMS
