@@ -41,19 +41,23 @@ Rows
 
 6. throughput (:mod:`benchmarks.throughput`): the INS per algorithm on an hour of 1 kHz data,
    compiled loop against the same steps in Python; generation per segment type at 1 kHz.
-7. peers (:mod:`benchmarks.peers`, the ``bench`` extra): generation per segment type against
+7. montecarlo (:mod:`benchmarks.montecarlo`): ``trajgen montecarlo`` runs per minute on an hour
+   at 100 Hz with the tactical preset (the ideal increments generated once, one worker process
+   per CPU) against a loop that generates each run again in one process; the runs' final
+   errors must be equal bit for bit.
+8. peers (:mod:`benchmarks.peers`, the ``bench`` extra): generation per segment type against
    inu ``mech_inv`` (forward-Euler rates, not exact) and pyins ``generate_imu``, the INS per
    algorithm against pyins ``Integrator``; pyins is not on PyPI, its rows are skipped with
    the line that installs it.
-8. scaling (:mod:`benchmarks.scaling`): peak RSS and time of ``trajgen generate --ideal``,
+9. scaling (:mod:`benchmarks.scaling`): peak RSS and time of ``trajgen generate --ideal``,
    ``ins`` and ``compare`` at durations spanning 16x, with the fitted growth exponents; e2e:
    ``trajgen generate`` at 1 kHz to mcap against rosbags writing as many pre-serialized
    messages.
-9. startup (:mod:`benchmarks.startup`): the generator node's first message at a subscriber
-   after its process starts, a short and a 16x longer scenario.
-10. live: the generator at ``time_scale: 0`` against the fastest fixed time scale that the same
-   subscribers (recorder and ins node, as processes) follow without loss
-   (:mod:`benchmarks.live`); skipped with a message without rclpy.
+10. startup (:mod:`benchmarks.startup`): the generator node's first message at a subscriber
+    after its process starts, a short and a 16x longer scenario.
+11. live: the generator at ``time_scale: 0`` against the fastest fixed time scale that the same
+    subscribers (recorder and ins node, as processes) follow without loss
+    (:mod:`benchmarks.live`); skipped with a message without rclpy.
 
 ``--only GROUPS`` runs some row groups (:data:`GROUPS`).  ``--quick`` runs a short subset of
 the default scenario (one segment of each dynamic motion type, 3 s each) and shorter scaling,
@@ -78,6 +82,7 @@ import numpy as np
 
 from benchmarks.common import INS_AGREEMENT, RATIO_MEANING, Row, bench_scenario
 from benchmarks.live import bench_live
+from benchmarks.montecarlo import bench_montecarlo
 from benchmarks.peers import bench_peers_generate, bench_peers_ins
 from benchmarks.scaling import bench_end_to_end, bench_scaling
 from benchmarks.startup import bench_startup
@@ -118,8 +123,8 @@ def parse_args(argv):
 
 
 #: The row groups, in run order (``--only`` picks some).
-GROUPS = ("encode", "imu", "ins", "generate", "ins_algorithms", "peers", "scaling", "e2e",
-          "startup", "live")
+GROUPS = ("encode", "imu", "ins", "generate", "ins_algorithms", "peers", "montecarlo", "scaling",
+          "e2e", "startup", "live")
 
 
 def _sections(text):
@@ -183,6 +188,9 @@ def run(quick=False, only=None):
             ins_hour = bench_ins_algorithms(quick, [], {})
         bench_peers_ins(quick, ins_hour, rows, data)
         lap("peers")
+    if "montecarlo" in want:
+        bench_montecarlo(quick, rows, checks)
+        lap("montecarlo")
     if "scaling" in want:
         bench_scaling(quick, rows, data)
         lap("scaling")
