@@ -54,7 +54,7 @@ setup(
         "numba",
         "pyyaml",
         "rosbags>=0.11",
-        # the progress bar of trajgen montecarlo
+        # the progress bars of the offline commands (generate, montecarlo)
         "tqdm",
     ],
     extras_require={

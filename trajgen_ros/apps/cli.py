@@ -14,7 +14,6 @@ import math
 import re
 import sys
 import time
-from fractions import Fraction
 
 from trajgen_ros.core.imu import INVERSIONS
 from trajgen_ros.core.strapdown import ALGORITHMS
@@ -109,6 +108,13 @@ def build_parser():
                    help="truth rate [Hz], must divide the IMU rate (default: the scenario's)")
     g.add_argument("--start-time", type=_float("--start-time"), default=0.0,
                    help="ROS time [s] of the scenario start (default 0)")
+    g.add_argument("--split-duration-s", type=_positive_float("--split-duration-s"), default=None,
+                   help="split the bag into files of at most this span [s] (one metadata.yaml "
+                        "lists them)")
+    g.add_argument("--split-size-mb", type=_positive_float("--split-size-mb"), default=None,
+                   help="split the bag into files of about this size [MB]")
+    g.add_argument("--window-s", type=_positive_float("--window-s"), default=None,
+                   help=argparse.SUPPRESS)   # hidden: window length [s]; any gives the same bag
 
     i = sub.add_parser("ins", help="run a strapdown INS on a bag's IMU data")
     i.add_argument("input", help="input bag")
@@ -210,30 +216,136 @@ def build_parser():
 
 # ----------------------------------------------------------------------------- generate
 
-def cmd_generate(args):
-    from trajgen_ros.core.generate import generate
-    from trajgen_ros.config import load_scenario
+#: IMU samples per written window of ``trajgen generate`` when none is asked for: the encoded
+#: messages of a window (about 1.4 kB per IMU sample with truth at the IMU rate) stay near
+#: 12 MB, well below what the generator's own computation block holds.
+WRITE_WINDOW_SAMPLES = 1 << 13
+
+#: A progress bar shows once a command has run this long [s] (and only on a terminal).
+PROGRESS_DELAY_S = 3.0
+
+
+class _Progress:
+    """
+    A tqdm bar on stderr, made at the first update (when the total is known): shown on a
+    terminal only, and only once the command has run :data:`PROGRESS_DELAY_S`.  A context
+    manager (closes the bar, which leaves no line behind).
+    """
+
+    def __init__(self, desc, unit, t0):
+        self.desc, self.unit, self.t0, self.bar = desc, unit, t0, None
+
+    def __call__(self, n, total):
+        if self.bar is None:
+            from tqdm import tqdm
+            delay = max(0.0, PROGRESS_DELAY_S - (time.perf_counter() - self.t0))
+            self.bar = tqdm(total=total, unit=self.unit, desc=self.desc, file=sys.stderr,
+                            delay=delay, disable=not sys.stderr.isatty(), unit_scale=True,
+                            leave=False, dynamic_ncols=True)
+        self.bar.update(n)
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        if self.bar is not None:
+            self.bar.close()
+
+
+def generate_bag(scenario, output, *, storage="mcap", inversion="exact", ideal=False, seed=0,
+                 imu_rate_hz=None, truth_rate_hz=None, start_time=0.0, window_s=None,
+                 split_duration_s=None, split_size_mb=None, field="--output", progress=None):
+    """
+    Generate a scenario into a new bag, window by window (what ``trajgen generate`` runs).
+
+    The run is computed, encoded and written one window at a time, so memory does not grow
+    with the duration; the bag is the same, byte for byte, for every ``window_s``.
+
+    Parameters
+    ----------
+    scenario : Scenario
+    output : str or Path
+        The bag folder; must not exist (checked before any work).
+    storage : {"mcap", "sqlite3"}
+    inversion, ideal, seed, imu_rate_hz, truth_rate_hz
+        As ``core.generate.open_stream``.
+    start_time : float
+        ROS time [s] of t = 0.
+    window_s : float, optional
+        Window length [s]; None: :data:`WRITE_WINDOW_SAMPLES` IMU samples.
+    split_duration_s, split_size_mb : float, optional
+        Split the bag into files of at most this span [s] / about this size [MB]
+        (``io.writer.BagWriter``, "Splitting").
+    field : str
+        Field name for errors about ``output``.
+    progress : callable, optional
+        ``progress(n, total)`` after each window is written: its number of IMU samples and
+        the run's.
+
+    Returns
+    -------
+    stream : GenerationStream
+    counts : dict topic -> int
+        Messages written per topic.
+    last_truth : NavStates
+        The truth samples of the last window (its last one is the final state).
+    """
+    from trajgen_ros.core.generate import open_stream
     from trajgen_ros.io import bag, messages
+
+    bag.check_output_path(output, field)        # fail before the work, not after
+    stream = open_stream(scenario, inversion=inversion, ideal=ideal, seed=seed,
+                         imu_rate_hz=imu_rate_hz, truth_rate_hz=truth_rate_hz)
+    counts = {}
+    last = {}
+    if window_s is None:
+        window_s = WRITE_WINDOW_SAMPLES * stream.dt
+
+    def windows():
+        for window in stream.windows(window_s):
+            topics = messages.encode_window(stream, window, start_time=start_time)
+            for tp in topics:
+                counts[tp.topic] = counts.get(tp.topic, 0) + len(tp)
+            if len(window.truth):
+                last["truth"] = window.truth
+            yield topics
+            topics = None                      # written: not held while the next is made
+            if progress is not None:
+                progress(len(window.imu), stream.n_imu)
+
+    bag.write_bag(output, windows(), storage=storage, field=field,
+                  max_bag_duration_s=split_duration_s, max_bag_size_mb=split_size_mb)
+    return stream, counts, last.get("truth")
+
+
+def cmd_generate(args):
+    from trajgen_ros.config import load_scenario
 
     t0 = time.perf_counter()
     sc = load_scenario(args.scenario)
-    bag.check_output_path(args.output, "--output")  # fail before the work, not after
-    gen = generate(sc, inversion=args.inversion, ideal=args.ideal, seed=args.seed,
-                   imu_rate_hz=args.imu_rate, truth_rate_hz=args.truth_rate)
-    topics = messages.encode_generated(gen, start_time=args.start_time)
-    bag.write_bag(args.output, topics, storage=args.storage, field="--output")
-    n = {tp.topic: len(tp) for tp in topics}
-    tr = gen.truth
-    print(f"scenario   {sc.name} ({gen.scenario.source or 'inline'})")
-    print(f"duration   {gen.trajectory.duration:.3f} s, {len(gen.trajectory.pieces)} pieces from "
-          f"{len(sc.segments)} segments")
-    print(f"imu        {len(gen.imu)} samples at {gen.scenario.imu_rate_hz:g} Hz, inversion "
-          f"{gen.inversion}, errors {'ideal' if gen.error_model.is_ideal else _describe(gen.error_model)}"
-          f", seed {gen.seed}")
-    print(f"truth      {len(tr)} samples at {gen.scenario.truth_rate_hz:g} Hz; final lat "
+    with _Progress("generate", "sample", t0) as progress:
+        stream, n, tr = generate_bag(sc, args.output, storage=args.storage,
+                                     inversion=args.inversion, ideal=args.ideal, seed=args.seed,
+                                     imu_rate_hz=args.imu_rate, truth_rate_hz=args.truth_rate,
+                                     start_time=args.start_time, window_s=args.window_s,
+                                     split_duration_s=args.split_duration_s,
+                                     split_size_mb=args.split_size_mb, progress=progress)
+    print(f"scenario   {sc.name} ({stream.scenario.source or 'inline'})")
+    print(f"duration   {stream.trajectory.duration:.3f} s, {len(stream.trajectory.pieces)} pieces "
+          f"from {len(sc.segments)} segments")
+    print(f"imu        {stream.n_imu} samples at {stream.scenario.imu_rate_hz:g} Hz, inversion "
+          f"{stream.inversion}, errors "
+          f"{'ideal' if stream.error_model.is_ideal else _describe(stream.error_model)}"
+          f", seed {stream.seed}")
+    print(f"truth      {stream.n_truth} samples at {stream.scenario.truth_rate_hz:g} Hz; final lat "
           f"{math.degrees(tr.lat[-1]):.9f} deg, lon {math.degrees(tr.lon[-1]):.9f} deg, "
           f"h {tr.h[-1]:.4f} m, speed {float((tr.v_n[-1] ** 2).sum()) ** 0.5:.4f} m/s")
     print(f"bag        {args.output} ({args.storage}): " + ", ".join(f"{k} {v}" for k, v in n.items()))
+    if args.split_duration_s or args.split_size_mb:
+        from pathlib import Path
+        files = sorted(p.name for p in Path(args.output).iterdir() if p.suffix in (".mcap", ".db3"))
+        print(f"files      {len(files)}: {files[0]} ... {files[-1]}" if len(files) > 1
+              else f"files      1: {files[0]}")
     print(f"time       {time.perf_counter() - t0:.2f} s")
     return 0
 
@@ -246,53 +358,16 @@ def _describe(model):
 # ----------------------------------------------------------------------------- ins
 
 def cmd_ins(args):
-    from trajgen_ros.core import strapdown
-    from trajgen_ros.io import bag, messages
+    from trajgen_ros.apps.ins import ins_bag
 
-    imu_dt = 1.0 / args.imu_rate if args.imu_rate else None
-    contents = bag.read_bag(args.input, require=("truth", "imu"), field="IN_BAG", imu_dt=imu_dt)
-    bag.check_output_path(args.output, "--output")
-    meta = contents.metadata or {}
-    notes = list(contents.notes)
-    model = {}
-    for key, option, default, flag in (("gravity_model", args.gravity_model, "wgs84",
-                                        "--gravity-model"),
-                                       ("earth_rate", args.earth_rate, True, "--earth-rate")):
-        if option is not None:
-            model[key] = option
-            if key in meta and meta[key] != option:
-                notes.append(f"{key} {option} as given, not the metadata's {meta[key]}")
-        elif key in meta:
-            model[key] = meta[key]
-        else:
-            model[key] = default
-            notes.append(f"{key} {default} assumed (the bag does not say; {flag} sets it)")
-    for note in notes:
-        print(f"note       {note}")
-    if args.source == "imu" and "/imu/data_raw" not in contents.topics:
-        raise InputError("--input", "imu needs the topic /imu/data_raw, which the bag lacks", "imu")
-    if args.source == "increments" and contents.imu_source != "increments":
-        raise InputError("--input", "increments needs /imu/delta_theta and /imu/delta_velocity, "
-                         "which the bag lacks (it has /imu/data_raw: use --input imu)",
-                         "increments")
-    imu = contents.imu if args.source == "increments" or contents.imu_source == "data_raw" \
-        else bag.read_bag(args.input, field="IN_BAG", prefer_data_raw=True, imu_dt=imu_dt).imu
-    res = strapdown.run_ins(imu, initial=contents.truth, algorithm=args.algorithm,
-                            gravity_model=model["gravity_model"],
-                            earth_rate=bool(model["earth_rate"]),
-                            second_order_rotation=args.second_order_rotation, gaps=args.gaps,
-                            max_gap_s=args.max_gap_s)
-    start = Fraction(contents.start_time_ns, 10 ** 9)   # exact: a float loses ~100 ns at epoch scale
-    raw = bag.read_raw(args.input, field="IN_BAG")
-    keep = [enc for topic, enc in raw.items() if not topic.startswith("/ins/")]
-    topics = keep + messages.encode_ins(res.states, contents.origin, start_time=start,
-                                        frames=contents.frames)
-    bag.write_bag(args.output, topics, storage=args.storage, field="--output")
-    report = getattr(res, "report", None)
-    print(f"ins        {args.algorithm}: {len(res.states)} updates from {len(imu)} increments "
+    res = ins_bag(args.input, args.output, algorithm=args.algorithm, source=args.source,
+                  gravity_model=args.gravity_model, earth_rate=args.earth_rate,
+                  second_order_rotation=args.second_order_rotation, gaps=args.gaps,
+                  max_gap_s=args.max_gap_s,
+                  imu_dt=1.0 / args.imu_rate if args.imu_rate else None, storage=args.storage)
+    print(f"ins        {args.algorithm}: {res.states} updates from {res.increments} increments "
           f"({args.source})")
-    notes = report.messages() if hasattr(report, "messages") else ((str(report),) if report else ())
-    for note in notes:
+    for note in res.report.messages():
         print(f"note       {note}")
     print(f"bag        {args.output}")
     return 0

@@ -13,6 +13,7 @@ import numpy as np
 
 from trajgen_ros.core import frames as frames_math
 from trajgen_ros.core.samples import ImuSamples, Origin
+from trajgen_ros.core.stream import StampPairer, imu_period_ns, order_notes, unpaired_notes
 from trajgen_ros.core.validation import InputError
 from trajgen_ros.io.cdr import CdrLayoutError, Layout
 from trajgen_ros.io.layouts import (_LAYOUTS, CLOCK, IMU, METADATA_FORMAT, NAVSATFIX,
@@ -27,7 +28,7 @@ __all__ = ["decode_stream", "pair_by_stamp", "canonical_cdr", "decode_string", "
 
 # --- decoders --------------------------------------------------------------------
 
-def _records(msgtype, blobs, topic):
+def _records(msgtype, blobs, topic, first=0):
     """
     Decode the messages of one topic into records (one group per distinct layout).
 
@@ -40,22 +41,22 @@ def _records(msgtype, blobs, topic):
         by_size.setdefault(len(b), []).append(i)
     groups = []
     for idx in by_size.values():
-        first = blobs[idx[0]]
         try:
-            layout = _LAYOUTS[msgtype](Layout(first))
+            layout = _LAYOUTS[msgtype](Layout(blobs[idx[0]]))
             strings = [s.decode("utf-8", errors="replace") for _, s in layout.strings]
             rec = layout.view([blobs[i] for i in idx])
         except CdrLayoutError as err:
-            raise InputError(topic, f"message {idx[0]} is not a valid {msgtype} ({err})",
+            raise InputError(topic, f"message {first + idx[0]} is not a valid {msgtype} ({err})",
                              show_value=False) from None
         groups.append((np.asarray(idx), rec, strings))
     return groups
 
 
-def _gather(msgtype, blobs, topic, fields):
-    """Field arrays of all messages of a topic, in message order, plus the first's strings."""
+def _gather(msgtype, blobs, topic, fields, first=0):
+    """Field arrays of all messages of a topic, in message order, plus the first's strings
+    (``first``: the index of ``blobs[0]`` in its topic, for the errors)."""
     n = len(blobs)
-    groups = _records(msgtype, blobs, topic)
+    groups = _records(msgtype, blobs, topic, first)
     out = {}
     for f in fields + ["stamp"]:
         proto = _join_stamp(groups[0][1]) if f == "stamp" else groups[0][1][f]
@@ -63,8 +64,7 @@ def _gather(msgtype, blobs, topic, fields):
         for idx, rec, _ in groups:
             arr[idx] = _join_stamp(rec) if f == "stamp" else rec[f]
         out[f] = arr
-    first = min(groups, key=lambda g: g[0][0])[2]
-    return out, first
+    return out, min(groups, key=lambda g: g[0][0])[2]
 
 
 def canonical_cdr(msgtype, blob):
@@ -128,7 +128,7 @@ def metadata_origin(info):
     return Origin(float(o["lat_rad"]), float(o["lon_rad"]), float(o["h_m"]))
 
 
-def _check_values(out, topic, fields, bounds=None):
+def _check_values(out, topic, fields, bounds=None, first=0):
     """
     InputError ``<topic>.<field>[<index>]`` for the first message whose ``field`` is not
     finite (or outside ``bounds[field] = (lo, hi)``): a NaN would otherwise run through the
@@ -144,10 +144,10 @@ def _check_values(out, topic, fields, bounds=None):
             what = f"is outside [{lo:g}, {hi:g}]"
         if bad.any():
             k = int(np.argwhere(bad)[0][0])
-            raise InputError(f"{topic}.{f}[{k}]", what, a[k].tolist())
+            raise InputError(f"{topic}.{f}[{first + k}]", what, a[k].tolist())
 
 
-def decode_odometry(blobs, *, topic=TOPIC_TRUTH_ODOM):
+def decode_odometry(blobs, *, topic=TOPIC_TRUTH_ODOM, first=0):
     """
     Raw fields of nav_msgs/Odometry messages.
 
@@ -160,13 +160,13 @@ def decode_odometry(blobs, *, topic=TOPIC_TRUTH_ODOM):
     """
     out, strings = _gather(ODOMETRY, blobs, topic, ["position", "orientation", "linear",
                                                     "angular", "pose_covariance",
-                                                    "twist_covariance"])
+                                                    "twist_covariance"], first)
     out["frame_id"], out["child_frame_id"] = strings
-    _check_values(out, topic, ["position", "orientation", "linear", "angular"])
+    _check_values(out, topic, ["position", "orientation", "linear", "angular"], first=first)
     return out
 
 
-def decode_navsatfix(blobs, *, topic=TOPIC_TRUTH_FIX):
+def decode_navsatfix(blobs, *, topic=TOPIC_TRUTH_FIX, first=0):
     """
     Raw fields of sensor_msgs/NavSatFix messages: ``stamp``, ``latitude``, ``longitude`` [deg],
     ``altitude`` [m], ``position_covariance`` (N, 9), ``position_covariance_type``, ``status``,
@@ -174,29 +174,30 @@ def decode_navsatfix(blobs, *, topic=TOPIC_TRUTH_FIX):
     """
     out, strings = _gather(NAVSATFIX, blobs, topic, ["latitude", "longitude", "altitude",
                                                      "position_covariance",
-                                                     "position_covariance_type", "status"])
+                                                     "position_covariance_type", "status"],
+                           first)
     out["frame_id"] = strings[0]
     _check_values(out, topic, ["latitude", "longitude", "altitude"],
-                  {"latitude": (-90.0, 90.0), "longitude": (-180.0, 180.0)})
+                  {"latitude": (-90.0, 90.0), "longitude": (-180.0, 180.0)}, first)
     return out
 
 
-def decode_imu(blobs, *, topic=TOPIC_IMU):
+def decode_imu(blobs, *, topic=TOPIC_IMU, first=0):
     """Raw fields of sensor_msgs/Imu messages (``stamp`` plus every numeric field)."""
     out, strings = _gather(IMU, blobs, topic, ["orientation", "orientation_covariance",
                                                "angular_velocity", "angular_velocity_covariance",
                                                "linear_acceleration",
-                                               "linear_acceleration_covariance"])
+                                               "linear_acceleration_covariance"], first)
     out["frame_id"] = strings[0]
-    _check_values(out, topic, ["angular_velocity", "linear_acceleration"])
+    _check_values(out, topic, ["angular_velocity", "linear_acceleration"], first=first)
     return out
 
 
-def decode_vector3stamped(blobs, *, topic=TOPIC_DTHETA):
+def decode_vector3stamped(blobs, *, topic=TOPIC_DTHETA, first=0):
     """``stamp`` (N,) int64 [ns], ``vector`` (N, 3), ``frame_id`` of Vector3Stamped messages."""
-    out, strings = _gather(VECTOR3STAMPED, blobs, topic, ["vector"])
+    out, strings = _gather(VECTOR3STAMPED, blobs, topic, ["vector"], first)
     out["frame_id"] = strings[0]
-    _check_values(out, topic, ["vector"])
+    _check_values(out, topic, ["vector"], first=first)
     return out
 
 
@@ -247,9 +248,11 @@ def pair_by_stamp(a, b, a_topic, b_topic, notes=None):
     """
     Indices of the messages of two decoded topics that share a stamp, in stamp order.
 
-    Topics recorded live end unevenly (a recorder stopped between the two messages of one
-    instant) and may lose a message: the unpaired ones are skipped, and one line per topic
-    that had any says how many (appended to ``notes``).
+    The whole-topic form of the streams' pairing (:class:`trajgen_ros.core.stream.StampPairer`,
+    which ``trajgen ins``, ``trajgen compare`` and the ins node use): topics recorded live end
+    unevenly (a recorder stopped between the two messages of one instant) and may lose a
+    message, so the unpaired ones are skipped, and so are repeated and earlier stamps of a
+    topic; one line per topic and kind says how many (appended to ``notes``).
 
     Returns
     -------
@@ -262,18 +265,21 @@ def pair_by_stamp(a, b, a_topic, b_topic, notes=None):
         No stamp in common.
     """
     sa, sb = np.asarray(a["stamp"]), np.asarray(b["stamp"])
-    if len(sa) == len(sb) and np.array_equal(sa, sb):
+    if len(sa) == len(sb) and np.array_equal(sa, sb) and (len(sa) < 2
+                                                          or np.all(np.diff(sa) > 0)):
         k = np.arange(len(sa))
         return k, k
-    common, ia, ib = np.intersect1d(sa, sb, assume_unique=False, return_indices=True)
+    pairer = StampPairer(("a", "b"), (1, 1), {"a": a_topic, "b": b_topic})
+    pairer.add("a", sa, np.arange(len(sa), dtype=float)[:, None])
+    pairer.add("b", sb, np.arange(len(sb), dtype=float)[:, None])
+    pairer.close()
+    common, ia, ib = pairer.take()
     if not len(common):
         raise InputError(b_topic, f"no message shares a stamp with {a_topic}", show_value=False)
-    for topic, n, other in ((a_topic, len(sa) - len(ia), b_topic),
-                            (b_topic, len(sb) - len(ib), a_topic)):
-        if n and notes is not None:
-            notes.append(f"{topic}: {n} message(s) without a {other} message of the same "
-                         "stamp; skipped")
-    return ia, ib
+    if notes is not None:
+        notes += unpaired_notes(pairer.counts, {"a": (a_topic, b_topic), "b": (b_topic, a_topic)})
+        notes += order_notes(pairer.counts, pairer.topics)
+    return ia[:, 0].astype(np.intp), ib[:, 0].astype(np.intp)
 
 
 def nav_states(odom, fix, origin, start_ns, *, odom_topic=TOPIC_TRUTH_ODOM,
@@ -309,7 +315,8 @@ def imu_samples(start_ns, *, dtheta=None, dv=None, data_raw=None, dt=None,
     Δθ and Δv are paired by stamp (:func:`pair_by_stamp`: an increment without its partner is
     skipped and said in ``notes``; the INS then sees a gap).  The increments come from ``dtheta`` / ``dv`` (decoded Vector3Stamped) when both are given
     (exact), else from ``data_raw`` (decoded Imu) times the period ``dt``.  ``dt`` defaults to
-    the median stamp difference.  The variances are the covariance diagonals of the first
+    :func:`trajgen_ros.core.stream.imu_period_ns` of the stamps (the median of the first
+    spacings).  The variances are the covariance diagonals of the first
     Imu message (zeros without ``data_raw``).
     """
     if dtheta is not None and dv is not None:
@@ -324,7 +331,7 @@ def imu_samples(start_ns, *, dtheta=None, dv=None, data_raw=None, dt=None,
             raise InputError(dtheta_topic if data_raw is None else TOPIC_IMU,
                              "cannot infer the IMU period from fewer than 2 messages "
                              "(and the bag has no metadata)", len(stamp))
-        dt = float(np.median(np.diff(stamp))) / 1e9
+        dt = imu_period_ns(stamp) / 1e9
     if dtheta is not None and dv is not None:
         d_theta, d_v = dtheta["vector"], dv["vector"]
     else:
