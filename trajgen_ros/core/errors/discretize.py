@@ -42,7 +42,6 @@ so that consecutive blocks give the one-call result bit for bit.
 import math
 
 import numpy as np
-from scipy.signal import lfilter
 
 __all__ = ["GM_ADEV_PEAK", "GaussMarkovState", "QuantizerState", "RandomWalkState",
            "gm_increment_cov", "gm_increments", "quantize_with_carry", "rw_increments",
@@ -50,6 +49,14 @@ __all__ = ["GM_ADEV_PEAK", "GaussMarkovState", "QuantizerState", "RandomWalkStat
 
 #: Maximum of the Gauss-Markov Allan deviation divided by sigma (at tau = 1.8926 T).
 GM_ADEV_PEAK = 0.6173642831444414
+
+
+def _lfilter():
+    """``scipy.signal.lfilter``, imported on first use: scipy.signal takes most of a second to
+    import, which every command and node would pay at start-up for a model without a
+    Gauss-Markov term."""
+    from scipy.signal import lfilter
+    return lfilter
 
 
 def _gm_var_j_series(a):
@@ -199,7 +206,7 @@ class GaussMarkovState:
         for ax, su, c, sj, gain in self._axes:
             u = su * z[:, ax]
             j = c * z[:, ax] + sj * z[:, 3 + ax]
-            g_after, self._zi[ax] = lfilter([1.0], [1.0, -self.phi[ax]], u, zi=self._zi[ax])
+            g_after, self._zi[ax] = _lfilter()([1.0], [1.0, -self.phi[ax]], u, zi=self._zi[ax])
             g_before = np.concatenate(([self._g_prev[ax]], g_after[:-1]))
             self._g_prev[ax] = g_after[-1]
             out[:, ax] = gain * g_before + j
