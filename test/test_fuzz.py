@@ -24,8 +24,10 @@ from trajgen_ros.core.validation import InputError
 from trajgen_ros.io import bag as bagio
 from trajgen_ros.io import messages
 
-SETTINGS = dict(deadline=20000, suppress_health_check=[HealthCheck.too_slow,
-                                                       HealthCheck.function_scoped_fixture])
+#: derandomize: the suite's cases are the same on every run (CI must not fail by chance);
+#: explore further with ``pytest test/test_fuzz.py --hypothesis-seed=N`` and other settings.
+SETTINGS = dict(deadline=20000, derandomize=True,
+                suppress_health_check=[HealthCheck.too_slow, HealthCheck.function_scoped_fixture])
 #: Cost limit of the fuzzed scenarios [s]: a case is a parse, not a run.
 FUZZ_COST_S = 2.0
 

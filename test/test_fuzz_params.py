@@ -47,7 +47,7 @@ def overrides(draw):
     return node, {name: draw(VALUES) for name in chosen}
 
 
-@settings(max_examples=200, deadline=10000,
+@settings(max_examples=200, deadline=10000, derandomize=True,
           suppress_health_check=[HealthCheck.too_slow, HealthCheck.function_scoped_fixture])
 @given(overrides())
 def test_any_typed_override_is_validated_or_one_input_error(context, case):

@@ -554,3 +554,25 @@ def test_navsatfix_longitude_is_wrapped_into_its_range():
     assert np.allclose(got, [10.0, 179.5, -179.0, -179.5, 170.0], rtol=0, atol=1e-9)
     # inside the range the value is untouched, bit for bit
     assert got[0] == np.degrees(lon[0]) and got[1] == np.degrees(lon[1])
+
+
+def test_a_damaged_orientation_is_named_not_normalised_into_nan():
+    """Corrupted bag bytes (the fuzz test) made a near-zero quaternion that became NaN."""
+    from trajgen_ros.core.samples import NavStates, Origin
+    from trajgen_ros.core.validation import InputError
+    from trajgen_ros.io import decode, messages
+    n = 3
+    states = NavStates(t=np.arange(n, dtype=float), q_nb=np.tile([0.0, 0.0, 0.0, 1.0], (n, 1)),
+                       v_n=np.ones((n, 3)), lat=np.full(n, 0.7), lon=np.full(n, 0.2),
+                       h=np.zeros(n))
+    enc = messages.encode_odometry(states, Origin(0.7, 0.2, 0.0))
+    rec = decode.decode_odometry(enc.data)
+    assert np.allclose(np.linalg.norm(rec["orientation"], axis=1), 1.0)
+    # message 2's orientation w, scaled down to 1e-22 in its bytes
+    blob = bytearray(enc.data[2])
+    qw = bytes(blob).find(np.float64(rec["orientation"][2][3]).tobytes())
+    assert qw > 0
+    blob[qw:qw + 8] = np.float64(1e-22).tobytes()
+    with pytest.raises(InputError, match=r"^/ground_truth/odom\.orientation\[2\]: is not a unit "
+                                         r"quaternion \(norm 1e-22\)"):
+        decode.decode_odometry(enc.data[:2] + [bytes(blob)])

@@ -128,6 +128,10 @@ def metadata_origin(info):
     return Origin(float(o["lat_rad"]), float(o["lon_rad"]), float(o["h_m"]))
 
 
+#: Largest deviation of an orientation quaternion's norm from 1 accepted by the readers.
+QUATERNION_NORM_TOLERANCE = 1e-3
+
+
 def _check_values(out, topic, fields, bounds=None, first=0):
     """
     InputError ``<topic>.<field>[<index>]`` for the first message whose ``field`` is not
@@ -163,6 +167,14 @@ def decode_odometry(blobs, *, topic=TOPIC_TRUTH_ODOM, first=0):
                                                     "twist_covariance"], first)
     out["frame_id"], out["child_frame_id"] = strings
     _check_values(out, topic, ["position", "orientation", "linear", "angular"], first=first)
+    # a rotation: the norm of the quaternion near 1 (a damaged one, near 0 or huge, would
+    # turn into NaN or garbage when normalised); single-precision sources are far inside
+    norm = np.linalg.norm(np.asarray(out["orientation"], dtype=float), axis=1)
+    bad = np.abs(norm - 1.0) > QUATERNION_NORM_TOLERANCE
+    if bad.any():
+        k = int(np.argmax(bad))
+        raise InputError(f"{topic}.orientation[{first + k}]", f"is not a unit quaternion "
+                         f"(norm {norm[k]:.6g})", np.asarray(out["orientation"][k]).tolist())
     return out
 
 

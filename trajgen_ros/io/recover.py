@@ -24,6 +24,7 @@ from binascii import crc32
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from rosbags.rosbag2.errors import ReaderError
 from rosbags.rosbag2.metadata import parse_qos
 from rosbags.rosbag2.storage_mcap import DECOMPRESSORS, get_qos, zstd
 
@@ -268,8 +269,11 @@ def _schema_channel(op, body, schemas, channels):
         if sid not in schemas:
             raise _Torn("channel before its schema")
         name, _, data = schemas[sid]
-        channels.setdefault(cid, RecoveredTopic(cid, topic, name, data, encoding,
-                                                get_qos(meta)))
+        try:
+            qos = get_qos(meta)
+        except ReaderError as err:     # the channel's QoS YAML is damaged
+            raise _Torn(f"channel {cid} has unreadable QoS metadata ({err})") from None
+        channels.setdefault(cid, RecoveredTopic(cid, topic, name, data, encoding, qos))
 
 
 def _scan_mcap(file):
