@@ -39,6 +39,7 @@ from rosbags.rosbag2 import Reader, Writer
 from trajgen_ros.core.frames import origin_from_fix
 from trajgen_ros.core.samples import ImuSamples, NavStates, Origin
 from trajgen_ros.core.validation import InputError
+from trajgen_ros.paths import check_input
 from trajgen_ros.io import messages as m
 from trajgen_ros.io.recover import recover as _recover
 from trajgen_ros.io.recover import storage_file, storage_files  # noqa: F401 (re-exported)
@@ -63,12 +64,7 @@ class RawTopics(dict):
 def _open_reader(path, field):
     """A rosbags Reader, or None for a bag that is not complete (no metadata.yaml, a storage
     file without its summary, ...): then :func:`_read_recovered` reads it."""
-    try:
-        path = Path(path)
-    except TypeError:
-        raise InputError(field, "must be a path", path) from None
-    if not path.exists():
-        raise InputError(field, "no such bag", str(path))
+    path = check_input(path, field, want="bag")    # missing, a FIFO (would block), too long
     if path.is_dir() and not (path / "metadata.yaml").is_file():
         storage_files(path, field)           # an error unless a storage file is there
         return path, None
