@@ -208,3 +208,26 @@ def test_params_file_garbage_is_one_line_not_a_traceback(tmp_path, content, expe
     assert proc.returncode == 2, proc.stderr
     assert len(lines) == 1 and __import__("re").search(expected, lines[0]), proc.stderr
     assert "Traceback" not in proc.stderr
+
+
+def test_a_system_file_named_as_scenario_is_never_echoed(tmp_path, capsys):
+    """`scenario:=` a relative path up to a system account file printed that file's contents."""
+    secret = "root:x:0:0:root:/root:/bin/bash\ndaemon:x:1:1:daemon:/usr/sbin:/usr/sbin/nologin\n"
+    p = write(tmp_path, secret, "passwd")
+    code, err = run(["generate", str(p), "-o", str(tmp_path / "o")], capsys)
+    assert code == 2 and len(err) == 1
+    assert err[0] == ("trajgen: error: scenario: must be a YAML mapping of scenario keys; the "
+                      f"file holds text ({len(secret.strip())} characters)")
+    assert "root" not in err[0] and "bash" not in err[0]
+
+
+def test_player_bag_parameter_too_long_or_a_fifo_is_one_line(tmp_path, fifo):
+    env = dict(os.environ, ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST")
+    for bag, expected in ((str(tmp_path / ("a" * 300)), r"bag: has a name of 300 bytes"),
+                          (str(fifo), r"bag: must be a bag folder; it is a FIFO")):
+        proc = subprocess.run([sys.executable, "-m", "trajgen_ros.ros.player", "--ros-args",
+                               "-p", f"bag:={bag}"], capture_output=True, text=True, timeout=60,
+                              env=env)
+        lines = [ln for ln in proc.stderr.splitlines() if ln.strip()]
+        assert proc.returncode == 2 and len(lines) == 1, proc.stderr
+        assert __import__("re").search(expected, lines[0]) and "Traceback" not in proc.stderr

@@ -71,6 +71,17 @@ def to_float(value, path):
     return x
 
 
+def _kind(data):
+    """What a YAML document that is not a mapping holds, in words."""
+    if data is None:
+        return "nothing"
+    if isinstance(data, str):
+        return f"text ({len(data)} characters)"
+    if isinstance(data, list):
+        return f"a list ({len(data)} items)"
+    return f"a {type(data).__name__}"
+
+
 class Fields:
     """
     Reads the keys of one mapping, remembering which were used.
@@ -86,7 +97,12 @@ class Fields:
 
     def __init__(self, data, path):
         if not isinstance(data, dict):
-            raise InputError(path or "scenario", "must be a mapping", data)
+            # the value's type, not the value: a file that is not a scenario (a text or a
+            # system file named by mistake) must never be echoed
+            if not path:
+                raise InputError("scenario", "must be a YAML mapping of scenario keys; the "
+                                 f"file holds {_kind(data)}", show_value=False)
+            raise InputError(path, "must be a mapping", data)
         for k in data:
             if not isinstance(k, str):
                 raise InputError(path or "scenario", "keys must be strings", k)

@@ -52,6 +52,7 @@ from pathlib import Path
 import numpy as np
 
 from trajgen_ros.core.validation import InputError
+from trajgen_ros.paths import check_input
 from trajgen_ros.io import messages as m
 from trajgen_ros.ros.common import (Param, TrajgenNode, data_qos, latched_qos, message_class,
                                     run_node, stream_qos)
@@ -115,9 +116,7 @@ def open_bag(path, field="bag"):
     """
     from rosbags.rosbag2 import Reader
     from trajgen_ros.io.bagfiles import READ_ERRORS
-    p = Path(path).expanduser()
-    if not p.exists():
-        raise InputError(field, "no such bag", str(path))
+    p = check_input(path, field, want="bag")     # missing, too long, a FIFO: one line
     if p.is_dir() and not (p / "metadata.yaml").is_file():
         if any(p.glob("*.mcap")) or any(p.glob("*.db3")):
             raise InputError(field, "is not a complete bag (no metadata.yaml; `trajgen reindex` "
