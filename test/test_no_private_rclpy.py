@@ -87,3 +87,19 @@ def test_no_module_reads_a_private_rclpy_attribute():
                         found.append(f"{path.relative_to(PACKAGE.parent)}:{node.lineno} "
                                      f"import {mod}")
     assert found == [], "\n".join(found)
+
+
+def test_rclpy_is_imported_at_module_top_only():
+    """The ROS idioms issue: rclpy imports at the top of each module, none inside a function
+    (where an rclpy release that moves a name would break only when that path runs)."""
+    inner = []
+    for path in sorted(PACKAGE.rglob("*.py")):
+        tree = ast.parse(path.read_text())
+        for node in ast.walk(tree):
+            if isinstance(node, (ast.FunctionDef, ast.AsyncFunctionDef)):
+                for sub in ast.walk(node):
+                    names = ([a.name for a in sub.names] if isinstance(sub, ast.Import) else
+                             [sub.module or ""] if isinstance(sub, ast.ImportFrom) else [])
+                    if any(n.split(".")[0] == "rclpy" for n in names):
+                        inner.append(f"{path.relative_to(PACKAGE)}:{sub.lineno}")
+    assert inner == [], inner

@@ -33,6 +33,11 @@ from rclpy.signals import SignalHandlerOptions
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.utilities import remove_ros_args
 
+try:                     # rclpy's C++ executor (Jazzy: experimental; absent in older rclpy)
+    from rclpy.experimental import EventsExecutor
+except ImportError:      # pragma: no cover - every Jazzy wheel has it
+    EventsExecutor = None
+
 from trajgen_ros.core.validation import InputError
 from trajgen_ros.paths import check_input
 from trajgen_ros.ros.params import (Param, command_line_overrides,  # noqa: F401
@@ -368,11 +373,7 @@ def _executor():
     message without rebuilding a wait set per message, so a Python subscriber keeps up with
     accelerated playback), else the ``SingleThreadedExecutor``.
     """
-    try:
-        from rclpy.experimental import EventsExecutor
-    except ImportError:
-        return SingleThreadedExecutor()
-    return EventsExecutor()
+    return SingleThreadedExecutor() if EventsExecutor is None else EventsExecutor()
 
 
 #: The command line :func:`run_node` initialised rclpy with (what its node was started with).

@@ -43,6 +43,8 @@ import math
 import time
 
 import numpy as np
+from rclpy.clock import Clock, ClockType
+from rclpy.duration import Duration
 
 from trajgen_ros.core.frames import origin_from_fix
 from trajgen_ros.core.stream import InsInput
@@ -156,7 +158,6 @@ class InsNode(TrajgenNode):
     # ----------------------------------------------------------------- set-up
 
     def setup(self):
-        from rclpy.clock import Clock, ClockType
 
         from trajgen_ros.core.strapdown import prepare_kernel
         prepare_kernel()        # compile the INS loop before subscribing, not on the first data
@@ -426,7 +427,6 @@ class InsNode(TrajgenNode):
         self.get_logger().info(
             f"done: {rep.updates} updates from {rep.increments_received} increments, "
             f"{self.published} states published; core notes: {notes}; stamp events: {counted}")
-        from rclpy.duration import Duration
         for pub in (self.odom_pub, self.fix_pub):
             pub.wait_for_all_acked(Duration(seconds=ACK_TIMEOUT_S))
 

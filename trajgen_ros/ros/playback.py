@@ -43,6 +43,8 @@ import time
 from dataclasses import dataclass
 
 import numpy as np
+from rclpy.clock import Clock, ClockType
+from rclpy.duration import Duration
 
 from trajgen_ros.io.cdr import CDR_LE
 from trajgen_ros.ros.common import BackPressure, message_class
@@ -159,7 +161,6 @@ class Playback:
     def __init__(self, node, source, *, start_ns, time_scale, clock_qos=None, clock_step_ns,
                  loop=False, discovery_s=0.0, wait_for_subscriptions=0, wait_timeout_s=0.0,
                  on_done=None):
-        from rclpy.clock import Clock, ClockType
         self.node = node
         self.source = source
         self.start_ns = int(start_ns)
@@ -382,7 +383,6 @@ class Playback:
 
     def wait_acked(self, extra=()):
         """Wait (bounded) until the reliable subscribers acknowledged everything sent."""
-        from rclpy.duration import Duration
         for pub in list(self.pubs) + [q for q in (self.clock_pub, *extra) if q is not None]:
             if not pub.wait_for_all_acked(Duration(seconds=ACK_TIMEOUT_S)):
                 self.log.warning(f"{pub.topic_name}: a reliable subscriber did not acknowledge "

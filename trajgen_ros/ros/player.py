@@ -50,6 +50,7 @@ import time
 from pathlib import Path
 
 import numpy as np
+from rclpy.qos import ReliabilityPolicy
 
 from trajgen_ros.core.validation import InputError
 from trajgen_ros.paths import check_input
@@ -214,7 +215,6 @@ class BagSource:
             q.depth = max(1, min(count, LATCHED_DEPTH))
             return q, False
         if profiles and all(_policy(q.reliability) == "BEST_EFFORT" for q in profiles):
-            from rclpy.qos import ReliabilityPolicy
             q = data_qos(BEST_EFFORT_DEPTH if not depth else depth)
             q.reliability = ReliabilityPolicy.BEST_EFFORT
             return q, True

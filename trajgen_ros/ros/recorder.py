@@ -42,6 +42,9 @@ summary), one ``metadata.yaml`` listing them all, rewritten at every flush and s
 
 import time
 
+from rclpy.clock import Clock, ClockType
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+
 from trajgen_ros.core.validation import InputError
 from trajgen_ros.ros.common import (Param, PublisherWatch, TrajgenNode, bag_qos,
                                     drain_subscription, message_class, run_node)
@@ -152,8 +155,6 @@ class RecorderNode(TrajgenNode):
                          namespace=namespace)
 
     def setup(self):
-        from rclpy.clock import Clock, ClockType
-        from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
         from trajgen_ros.io.bag import BagWriter
         p = self.p
