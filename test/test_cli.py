@@ -445,7 +445,7 @@ def _with_message(raw, topic, k, change):
      "/ground_truth/fix.latitude[3]"),
     ("/ground_truth/fix", 4, lambda msg: setattr(msg, "latitude", 123.0),
      "/ground_truth/fix.latitude[4]"),
-    ("/imu/delta_theta", 7, lambda msg: setattr(msg.vector, "x", 1e30), "imu.dtheta[7]"),
+    ("/imu/delta_theta", 7, lambda msg: setattr(msg.vector, "x", 1e30), "/imu/delta_theta[7]"),
     ("/imu/delta_velocity", 9, lambda msg: setattr(msg.vector, "z", float("inf")),
      "/imu/delta_velocity.vector[9]"),
 ])

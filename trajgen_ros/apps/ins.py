@@ -305,7 +305,7 @@ class _Run:
         if self.imu.source == "imu":
             a, b = a * self.dt, b * self.dt        # as io.decode.imu_samples
         t = (stamps - self.setup.start_time_ns) / 1e9
-        self._emit(_feed_named(self.ins, t, a, b, self.fed))
+        self._emit(_feed_named(self.ins, t, a, b, self.fed, self.imu.source))
         self.fed += len(t)
 
     def _emit(self, states):
@@ -368,13 +368,22 @@ class _Run:
         return self.states, self.increments
 
 
-def _feed_named(ins, t, a, b, first):
-    """``ins.feed``, an error's ``imu.<array>[k]`` counted from the stream's first increment."""
+#: The input topic (and field) an error about ``imu.<array>`` is about, per input source.
+_INPUT_FIELD = {("increments", "imu.dtheta"): m.TOPIC_DTHETA,
+                ("increments", "imu.dv"): m.TOPIC_DV,
+                ("imu", "imu.dtheta"): m.TOPIC_IMU + ".angular_velocity",
+                ("imu", "imu.dv"): m.TOPIC_IMU + ".linear_acceleration"}
+
+
+def _feed_named(ins, t, a, b, first, source="increments"):
+    """``ins.feed``; an error about ``imu.<array>[k]`` names the input topic and the message
+    (counted from the stream's first increment), e.g. ``/imu/delta_theta[7]``."""
     try:
         return ins.feed(t, a, b)
     except InputError as err:
         head, sep, rest = err.field.partition("[")
-        if not sep or not first or not head.startswith("imu."):
+        if not sep or not head.startswith("imu."):
             raise
         k = int(rest.rstrip("]"))
-        raise InputError(f"{head}[{first + k}]", err.message, err.value) from None
+        where = _INPUT_FIELD.get((source, head), head)
+        raise InputError(f"{where}[{first + k}]", err.message, err.value) from None
