@@ -336,3 +336,38 @@ def test_loop_plays_again_later_by_the_length_of_the_part(tmp_path):
     period = 3 * 10 ** 9
     expect = [st + k * period for k in range(3) for st in stamps][:250]
     assert heads == expect
+
+
+def test_a_bag_cut_short_plays_from_a_recovered_copy(tmp_path):
+    """A killed recorder's bag (flushed chunks on disk, no summary) used to be refused ("File
+    end magic is invalid"); the player plays what it holds from a reindexed copy and leaves
+    the bag as it was."""
+    import shutil
+    from trajgen_ros.io.writer import BagWriter
+    live, bag = tmp_path / "live", tmp_path / "killed"
+    writer = BagWriter(live, storage="mcap", flush_interval_s=1000.0).open()
+    writer.add_topic("/imu", "sensor_msgs/msg/Imu")
+    t0 = 1_600_000_000 * 10 ** 9
+    sent = []
+    for k in range(60):
+        data = _imu_bytes(t0 + 10 ** 7 * k, k)
+        writer.write("/imu", t0 + 10 ** 7 * k, data)
+        sent.append(data)
+        if k % 10 == 9:
+            writer.flush()                       # a complete chunk on disk every 10 messages
+    shutil.copytree(live, bag)                   # what a SIGKILL leaves: no summary
+    writer.close()
+    before = sorted((p.name, p.stat().st_size) for p in bag.iterdir())
+    with graph() as g:
+        probe = g.add_probe(lambda c: Probe(c, topics=("/imu",)))
+        player = g.add(lambda c: PlayerNode(context=c, parameter_overrides=params(
+            bag=str(bag), rate=0.0, wait_for_subscriptions=1)))
+        copy = player._copy
+        assert copy is not None and copy.exists()
+        assert g.join(player, 60)
+        assert wait_for(lambda: len(probe.got["/imu"]) >= 60, 5.0)
+        got = list(probe.got["/imu"])
+    # every flushed message, same bytes, in order; the copy is gone, the bag untouched
+    assert same_messages(got, sent)
+    assert not copy.exists()
+    assert sorted((p.name, p.stat().st_size) for p in bag.iterdir()) == before

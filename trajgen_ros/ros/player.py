@@ -45,7 +45,9 @@ acknowledgements and exits 0.
 
 import json
 import math
+import shutil
 import struct
+import tempfile
 import time
 from pathlib import Path
 
@@ -54,6 +56,7 @@ from rclpy.qos import ReliabilityPolicy
 
 from trajgen_ros.core.validation import InputError
 from trajgen_ros.paths import check_input
+from trajgen_ros.io.bag import reindex
 from trajgen_ros.io import messages as m
 from trajgen_ros.ros.common import (Param, TrajgenNode, data_qos, latched_qos, message_class,
                                     run_node, stream_qos)
@@ -130,6 +133,29 @@ def open_bag(path, field="bag"):
         text = " ".join(str(err).split())[:120]
         raise InputError(field, f"not a readable rosbag2 bag ({text})", str(path)) from None
     return reader
+
+
+def recovered_copy(path):
+    """
+    A reindexed copy of a bag folder cut short, in a new temporary folder (``<tmp>/bag``).
+
+    Returns
+    -------
+    (Path or None, str)
+        The temporary folder (the caller removes it) and what the recovery skipped; None when
+        ``path`` is not a folder of storage files or nothing could be recovered.
+    """
+    src = Path(path).expanduser()
+    if not src.is_dir() or not (any(src.glob("*.mcap")) or any(src.glob("*.db3"))):
+        return None, ""
+    tmp = Path(tempfile.mkdtemp(prefix="trajgen_play_"))
+    try:
+        shutil.copytree(src, tmp / "bag")
+        res = reindex(tmp / "bag", field="bag")
+    except (InputError, OSError):
+        shutil.rmtree(tmp, ignore_errors=True)
+        return None, ""
+    return tmp, res.recovery.describe()
 
 
 def _policy(value):
@@ -339,8 +365,20 @@ class PlayerNode(TrajgenNode):
 
     def setup(self):
         self.created = time.monotonic()
-        p = self.p
-        self.reader = open_bag(p["bag"])
+        self._copy = None
+        p = dict(self.p)
+        try:
+            self.reader = open_bag(p["bag"])
+        except InputError:
+            # a bag cut short (a killed recorder, a full disk): play a reindexed copy, as
+            # every reader of the package reads what such a bag holds and says what it skipped
+            self._copy, recovery = recovered_copy(p["bag"])
+            if self._copy is None:
+                raise
+            self.get_logger().warning(f"bag {p['bag']} is not a complete bag; playing a "
+                                      f"recovered copy: {recovery}")
+            p["bag"] = str(self._copy / "bag")
+            self.reader = open_bag(p["bag"])
         self.source = BagSource(self.reader, p, self.get_logger())
         src = self.source
         self._close_reader()
@@ -379,6 +417,9 @@ class PlayerNode(TrajgenNode):
         if self.engine is not None:
             self.engine.close()
         self._close_reader()
+        if getattr(self, "_copy", None) is not None:
+            shutil.rmtree(self._copy, ignore_errors=True)
+            self._copy = None
         super().finish()
 
     def _close_reader(self):
