@@ -69,6 +69,8 @@ NEEDS = {
 }
 #: Single tests (or modules) that take more than about 10 s on a loaded two-core machine.
 SLOW = {
+    "test_inputs_bounds.py::test_ten_thousand_segments_of_a_millisecond_are_announced":
+        "10000 pieces",
     "test_core_isolation.py::test_pytest_m_core_runs_without_rclpy_and_rosbags": "core tests",
     "test_imu.py::test_exact_increments_reproduce_truth_at_1khz": "1 kHz quadrature",
     "test_imu.py::test_quadrature_converged": "quadrature",

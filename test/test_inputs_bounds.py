@@ -231,3 +231,13 @@ def test_player_bag_parameter_too_long_or_a_fifo_is_one_line(tmp_path, fifo):
         lines = [ln for ln in proc.stderr.splitlines() if ln.strip()]
         assert proc.returncode == 2 and len(lines) == 1, proc.stderr
         assert __import__("re").search(expected, lines[0]) and "Traceback" not in proc.stderr
+
+
+def test_ten_thousand_segments_of_a_millisecond_are_announced():
+    """10000 segments of 1 ms took 60-130 s and up to 1 GB with no warning; now about 10 s,
+    and the cost estimate (above the 10 s at which trajgen generate says so) tells the user
+    before the work."""
+    segs = [{"type": "hold", "duration_s": 0.001} for _ in range(10000)]
+    traj = build(segs, initial={"speed_mps": 10.0}, max_cost_s=None)
+    assert len(traj.pieces) == 10000
+    assert WARN_COST_S < traj.cost.seconds < DEFAULT_MAX_COST_S

@@ -21,8 +21,12 @@ from trajgen_ros.ros.recorder import DEFAULT_TOPICS, parse_topics
 
 
 @pytest.mark.parametrize("sig, storage", [(signal.SIGINT, "mcap"), (signal.SIGTERM, "sqlite3")])
-def test_signal_mid_run_leaves_a_readable_bag_with_every_message(tmp_path, sig, storage):
-    scenario = write_scenario(tmp_path / "tiny.yaml", duration_s=20.0)
+def test_signal_mid_run_leaves_a_readable_bag_with_every_message(tmp_path, sig, storage,
+                                                                 capsys):
+    """At 10x (the speed at which 4 of 5 stopped bags were once rejected by ins / compare for
+    truth topics ending unevenly) the bag holds every message received, and both commands
+    take it."""
+    scenario = write_scenario(tmp_path / "tiny.yaml", duration_s=60.0)
     bag = tmp_path / "bag"
     domain = new_domain_id()
     proc = subprocess.Popen(node_command("recorder", output=str(bag), storage=storage),
@@ -32,7 +36,7 @@ def test_signal_mid_run_leaves_a_readable_bag_with_every_message(tmp_path, sig, 
         with graph() as g:
             g.domain_id = domain
             gen = g.add(lambda c: GeneratorNode(context=c, parameter_overrides=params(
-                scenario=str(scenario), time_scale=2.0, wait_for_subscriptions=5,
+                scenario=str(scenario), time_scale=10.0, wait_for_subscriptions=5,
                 wait_timeout_s=30.0)))
             # mid-run: a few seconds of simulation sent, the scenario far from its end
             assert wait_for(lambda: gen.sent > 1200, 40.0), "generator never started"
@@ -60,6 +64,14 @@ def test_signal_mid_run_leaves_a_readable_bag_with_every_message(tmp_path, sig, 
             n = len(enc)
             assert same_messages(enc.data, offline[topic].data[:n]), topic
     assert len(got["/imu/data_raw"]) < len(offline["/imu/data_raw"])   # stopped mid-run
+    # the stopped bag goes through the offline tools (topics paired by stamp, never rejected)
+    from trajgen_ros.apps import cli
+    assert cli.main(["ins", str(bag), "-o", str(tmp_path / "ins"), "--storage", storage]) == 0
+    assert cli.main(["compare", str(tmp_path / "ins"), "--json", str(tmp_path / "e.json")]) == 0
+    capsys.readouterr()
+    summary = __import__("json").loads((tmp_path / "e.json").read_text())
+    assert summary["samples"] > 10                                  # the common interval
+    assert 0.0 < summary["attitude_error_rad"]["max"] < 0.01       # tactical IMU, seconds
 
 
 def test_topics_parameter():

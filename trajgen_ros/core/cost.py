@@ -35,7 +35,7 @@ SINES_PER_EVAL = 15.0
 #: Seconds per IMU sample outside the integrand evaluations.
 SAMPLE_S = 1.0e-6
 #: Seconds of fixed overhead per piece (building it, its position solution, its cells).
-PIECE_S = 7e-4
+PIECE_S = 1.2e-3
 #: Cell-interpolated solutions per piece: the position and the increments.
 _SOLUTIONS = 2
 #: Default limit of :func:`check_cost` [s on the reference machine].
