@@ -146,7 +146,10 @@ def recovered_copy(path):
         ``path`` is not a folder of storage files or nothing could be recovered.
     """
     src = Path(path).expanduser()
-    if not src.is_dir() or not (any(src.glob("*.mcap")) or any(src.glob("*.db3"))):
+    try:
+        if not src.is_dir() or not (any(src.glob("*.mcap")) or any(src.glob("*.db3"))):
+            return None, ""
+    except OSError:
         return None, ""
     tmp = Path(tempfile.mkdtemp(prefix="trajgen_play_"))
     try:
@@ -367,6 +370,7 @@ class PlayerNode(TrajgenNode):
         self.created = time.monotonic()
         self._copy = None
         p = dict(self.p)
+        check_input(p["bag"], "bag", want="bag")  # a bad path is that error, not a recovery
         try:
             self.reader = open_bag(p["bag"])
         except InputError:
