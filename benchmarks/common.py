@@ -75,6 +75,23 @@ def best_of(fn, repeat):
 
 # --- data ----------------------------------------------------------------------------------------
 
+def bench_scenario_data(quick):
+    """
+    The YAML mapping of the bench scenario (:func:`bench_scenario`) and the file it comes from:
+    the default scenario, or for ``quick`` its subset.
+    """
+    path = scenario_path("default")
+    data = yaml.safe_load(Path(path).read_text(encoding="utf-8"))
+    if quick:
+        segs = []
+        for kind in QUICK_TYPES:
+            seg = next(dict(s) for s in data["segments"] if s["type"] == kind)
+            seg["duration_s"] = min(float(seg["duration_s"]), QUICK_SEGMENT_S)
+            segs.append(seg)
+        data["segments"] = segs
+    return data, path
+
+
 def bench_scenario(quick):
     """
     The default scenario, or for ``quick`` its subset: the first segment of each type in
@@ -88,14 +105,7 @@ def bench_scenario(quick):
     """
     if not quick:
         return load_scenario("default"), "default.yaml", "default.yaml"
-    path = scenario_path("default")
-    data = yaml.safe_load(Path(path).read_text(encoding="utf-8"))
-    segs = []
-    for kind in QUICK_TYPES:
-        seg = next(dict(s) for s in data["segments"] if s["type"] == kind)
-        seg["duration_s"] = min(float(seg["duration_s"]), QUICK_SEGMENT_S)
-        segs.append(seg)
-    data["segments"] = segs
+    data, path = bench_scenario_data(quick)
     data["name"] = "default_quick"
     return (parse_scenario(data, name="default_quick", source=str(path)),
             f"default.yaml quick subset ({', '.join(QUICK_TYPES)}; {QUICK_SEGMENT_S:g} s each)",

@@ -21,7 +21,7 @@ from pathlib import Path
 
 import numpy as np
 
-from benchmarks.common import QUICK_SEGMENT_S, QUICK_TYPES, Row, bench_scenario
+from benchmarks.common import Row, bench_scenario, bench_scenario_data
 from trajgen_ros.apps import montecarlo
 from trajgen_ros.apps.montecarlo.runs import NAMES, component_matrix, run_rng
 from trajgen_ros.core.errors import parse_error_model
@@ -42,18 +42,10 @@ def _scenario_file(quick, folder):
     """The bench scenario as a YAML file (the campaign identity hashes a file)."""
     import yaml
 
-    from trajgen_ros.config import scenario_path
     sc, label, _ = bench_scenario(quick)
     span = QUICK_SPAN_S if quick else HOUR_S
     pad = span - Trajectory(sc).duration
-    data = yaml.safe_load(Path(scenario_path("default")).read_text(encoding="utf-8"))
-    if quick:
-        segs = []
-        for kind in QUICK_TYPES:
-            seg = next(dict(s) for s in data["segments"] if s["type"] == kind)
-            seg["duration_s"] = min(float(seg["duration_s"]), QUICK_SEGMENT_S)
-            segs.append(seg)
-        data["segments"] = segs
+    data, _ = bench_scenario_data(quick)
     data["segments"].append({"type": "hold", "duration_s": float(pad)})
     data["name"] = "bench_montecarlo"
     data["imu_rate_hz"] = RATE_HZ
