@@ -11,6 +11,8 @@ float operations in the same order), so states are compared with ``array_equal``
 import numpy as np
 import pytest
 
+from stamp_faults import faulty_order
+
 from trajgen_ros.core.generate import generate
 from trajgen_ros.core.samples import ImuSamples, NavStates
 from trajgen_ros.core.scenario import parse_scenario
@@ -102,16 +104,7 @@ def test_bad_stamps_are_events_and_the_estimate_is_the_core_on_what_survives(gen
     """As the live test: a duplicate of 10, 15 again after 20, 30-32 missing, 40 on Δθ only;
     delivered in uneven batches, Δv lagging Δθ."""
     n = len(gen.imu)
-    order = []
-    for k in range(n):
-        if k in (30, 31, 32):
-            continue
-        order.append(k)
-        if k == 10:
-            order.append(10)
-        if k == 20:
-            order.append(15)
-    order = np.array(order)
+    order = np.array(faulty_order(n))
     dv_order = order[order != 40]
     th, dv = gen.imu.dtheta, gen.imu.dv
     batches, a, b = [], 0, 0

@@ -14,6 +14,7 @@ from sensor_msgs.msg import NavSatFix
 from std_msgs.msg import String
 
 from ros_helpers import graph, params, same_messages, wait_for, write_scenario
+from stamp_faults import faulty_order
 from trajgen_ros.apps import cli
 from trajgen_ros.core.generate import generate
 from trajgen_ros.core.samples import ImuSamples, NavStates
@@ -109,15 +110,7 @@ def test_bad_stamps_are_counted_logged_once_and_bridged(tmp_path, capfd, initial
     n = len(gen.imu)
     # the stream as sent on both increment topics: a duplicate of 10, 15 again after 20
     # (out of order), 30-32 missing (a gap of 3), 40 on delta_theta only (unpaired -> gap of 1)
-    order = []
-    for k in range(n):
-        if k in (30, 31, 32):
-            continue
-        order.append(k)
-        if k == 10:
-            order.append(10)
-        if k == 20:
-            order.append(15)
+    order = faulty_order(n)
     overrides = dict(algorithm="two_sample")
     if initial_source == "parameters":
         tr = gen.truth
