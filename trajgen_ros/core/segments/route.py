@@ -158,9 +158,10 @@ class Route(Segment):
        ``pitch_rate_max`` (eq. 6-8; a smaller pitch where the height change is less than
        the pitch changes alone gain), then level cruise to the waypoint.  ``rhumb``: at
        constant heading (a rhumb line: constant azimuth).  ``geodesic``: at the constant yaw
-       rate that turns the heading from the geodesic's azimuth at the leg's start to its
-       azimuth at the waypoint (Vincenty's inverse formula, :func:`geodesic_inverse`), a
-       rate of order ``V sin(az) tan(lat) / R``.
+       rate of the geodesic's azimuth change from the leg's start to the waypoint
+       (Vincenty's inverse formula, :func:`geodesic_inverse`) over the straight part's
+       duration, a rate of order ``V sin(az) tan(lat) / R`` (the geodesic's own rate varies
+       along it only with ``sin(az) tan(lat) / R_N``).
 
     The heading change of the turn and the cruise time are found by shooting: the leg's
     pieces and their exact positions (:class:`~trajgen_ros.core.position.PiecePosition`,
@@ -345,6 +346,10 @@ class Route(Segment):
         # the fixed part of the straight leg: its speed change and climb
         fixed, _ = self._straight(parts, euler, speed, 0.0, _no_rate, perp)
         length = sum(_horizontal_distance(pc) for pc in fixed)
+        if line <= 0.0:
+            raise InputError(self._wp_path(i), "is too close to turn into under bank_max_deg "
+                             f"and roll_rate_max_dps: the turn at {speed:.6g} m/s ends "
+                             f"{-line:.6g} m past the line to it", self._wp_value(wp))
         if line - length <= 0.0:
             climb = sum(_horizontal_distance(pc) for pc in fixed if not
                         pc.label.startswith("accelerate"))
@@ -354,7 +359,7 @@ class Route(Segment):
                                  "under pitch_max_deg, pitch_rate_max_dps and "
                                  "vertical_speed_max_mps; the leg leaves "
                                  f"{line - (length - climb):.6g} m", wp[2])
-            if v_w != speed and line > 0.0:
+            if v_w != speed:
                 raise InputError(self._wp_path(i, "speed_mps"), f"the speed change from "
                                  f"{speed:.6g} m/s needs {length - climb:.6g} m of straight "
                                  f"flight under accel_max_mps2 (and the climb {climb:.6g} m); "
@@ -388,10 +393,11 @@ class Route(Segment):
     @staticmethod
     def _geodesic_rate(pos_s, target):
         """
-        ``total -> yaw rate``: the rate [rad/s] whose integral over the straight part (of
-        ``total`` seconds at full rate) turns the heading from the geodesic's start azimuth
-        to its end azimuth (the heading change along the geodesic from ``pos_s`` to
-        ``target``).
+        ``total -> yaw rate``: the geodesic's mean heading rate [rad/s] over a straight part
+        of ``total`` seconds, its heading change from ``pos_s`` to ``target`` over
+        ``total``.  With smooth joins the rate is ramped in and out within the part, so the
+        heading lags the geodesic's azimuth by up to ``rate * transition / 2`` in the ramps
+        (the shooting starts it that much ahead) and matches it in between.
         """
         try:
             _, az1, az2 = geodesic_inverse(pos_s[0], pos_s[1], target[0], target[1])
@@ -415,13 +421,13 @@ class Route(Segment):
         """
         The straight part of a leg from attitude ``euler`` at ``speed``: the speed change
         and climb ``parts``, ``cruise`` seconds level, all at the yaw rate
-        ``rate_of(total)`` (``total`` the time at full rate), ramped in and out with smooth
+        ``rate_of(total)`` (``total`` the part's duration), ramped in and out with smooth
         joins; returns the pieces and the speed at their end [m/s].
         """
         tr = self.transition
         accel_parts, climb_parts = parts
         fixed = sum(T for T, _, _ in accel_parts) + sum(T for T, _, _ in climb_parts)
-        total = fixed + cruise + (tr if tr is not None else 0.0)  # two ramps: tr at full rate
+        total = fixed + cruise + (2.0 * tr if tr is not None else 0.0)   # the part's duration
         rate = rate_of(total) if total > 0.0 else 0.0
         yaw = const(rate)
         pieces = []
