@@ -134,14 +134,17 @@ CUSTOM_NAV = {"type": "custom", "duration_s": 6.0,
 def test_exact_increments_at_rounding_on_every_piece_type():
     """
     Every piece of the default scenario (every motion type) plus a navigation-frame custom
-    acceleration, 100 Hz, the last 300 samples of each piece: the Chebyshev increments are
+    acceleration and an instant-join route (``test_route.ROUTE_SMALL``), 100 Hz, the last 300 samples of each piece: the Chebyshev increments are
     within 2e-15 of the full scale of the double-double reference, and no less accurate
     than the Gauss-Legendre quadrature on absolute node times (whose time rounding costs
     it up to ~1e-14 where the rates oscillate).
     """
+    from test_route import ROUTE_SMALL
+    from trajgen_ros.core.scenario import parse_scenario
     sc = load_scenario(SCENARIOS / "default.yaml")
     data = {"segments": [{"type": "hold", "duration_s": 1.0}, CUSTOM_NAV]}
-    trajs = [Trajectory(sc), traj_of(data["segments"])]
+    trajs = [Trajectory(sc), traj_of(data["segments"]),
+             Trajectory(parse_scenario(ROUTE_SMALL["instant"]))]
     worst_new = worst_gl = 0.0
     for traj in trajs:
         t_all = traj.sample_times(100, include_zero=False)

@@ -40,7 +40,7 @@ from trajgen_ros.core.validation import InputError, ProgrammingError
 GOLDEN = Path(__file__).with_name("golden_shipped_sha256.json")
 SHIPPED = sorted(p.stem for p in SCENARIOS.glob("*.yaml"))
 BUILTIN = ("hold", "accelerate", "turn", "flat_turn", "pitch", "coning", "paddling",
-           "coning_precession", "custom")
+           "coning_precession", "custom", "route")
 
 
 # --------------------------------------------------------------------------- bit identity

@@ -168,16 +168,18 @@ def _join_mismatch(traj, j, h):
             np.abs(dal - dar).max())
 
 
-def test_every_join_of_the_smooth_default_is_continuous_to_the_angular_acceleration():
+@pytest.mark.parametrize("name", ["default", "route_duxford"])
+def test_every_join_of_the_smooth_default_is_continuous_to_the_angular_acceleration(name):
     """
     At each piece boundary: the rate and the acceleration agree on both sides (1e-12),
     and the one-sided difference quotients of both (angular acceleration, jerk) agree to
     O(h) -- the mismatch falls by at least 5x per 10x smaller h (it would stay at the
     size of a jump in the angular acceleration or jerk) and ends below 1e-4 rad/s^2,
     m/s^3 at h = 1e-5 s (the O(h) term, h times the next derivative, is ~4e-5 in the
-    1 Hz cones).
+    1 Hz cones).  The same on the shipped smooth route (every join of its turns, speed
+    changes, climbs and geodesic yaw ramps).
     """
-    sc = load_scenario(SCENARIOS / "default.yaml")
+    sc = load_scenario(SCENARIOS / f"{name}.yaml")
     assert sc.joins == "smooth"
     traj = Trajectory(sc)
     assert len(traj.pieces) > 30
@@ -278,13 +280,19 @@ def test_oscillations_start_and_end_at_rest_within_their_duration():
 
 # --------------------------------------------------------------------------- exact truth
 
-def test_exact_increments_at_rounding_on_every_smooth_piece():
+@pytest.mark.parametrize("which", ["default", "route"])
+def test_exact_increments_at_rounding_on_every_smooth_piece(which):
     """
-    Every piece of the smooth default (every blend of every type), 100 Hz, the last 200
-    samples of each piece: Chebyshev increments within 2e-15 of the full scale of the
-    double-double Gauss-Legendre reference (the bound of the instant pieces).
+    Every piece of the smooth default (every blend of every type), and of a smooth route
+    (``test_route.ROUTE_SMALL``), 100 Hz, the last 200 samples of each piece: Chebyshev
+    increments within 2e-15 of the full scale of the double-double Gauss-Legendre
+    reference (the bound of the instant pieces).
     """
-    traj = Trajectory(load_scenario(SCENARIOS / "default.yaml"))
+    if which == "route":
+        from test_route import ROUTE_SMALL
+        traj = Trajectory(parse_scenario(ROUTE_SMALL["smooth"]))
+    else:
+        traj = Trajectory(load_scenario(SCENARIOS / "default.yaml"))
     t_all = traj.sample_times(100, include_zero=False)
     worst = 0.0
     for j, pc in enumerate(traj.pieces):

@@ -119,8 +119,9 @@ def test_classical_coning_closed_form():
     assert z_n.shape == (301, 3)
 
 
-def test_continuity_at_every_boundary():
-    traj = Trajectory(load_scenario(SCENARIOS / "default.yaml"))
+@pytest.mark.parametrize("name", ["default", "route_duxford"])
+def test_continuity_at_every_boundary(name):
+    traj = Trajectory(load_scenario(SCENARIOS / f"{name}.yaml"))
     for j in range(1, len(traj.pieces)):
         tb = traj.pieces[j].t0
         left = traj.evaluate(np.array([tb]), piece=np.array([j - 1]))
@@ -158,12 +159,13 @@ def ecef_reference(traj, times):
                         atol=1e-12, dense_output=True,
                         max_step=np.inf if w == 0 else 2 * np.pi / w / 8)
         sel = (times >= pc.t0) & (times <= pc.t0 + pc.T)
-        out[sel] = base + sol.sol(times[sel] - pc.t0).T
+        if np.any(sel):     # a piece shorter than the spacing of the times may hold none
+            out[sel] = base + sol.sol(times[sel] - pc.t0).T
         r0 = base + sol.y[:, -1]
     return out
 
 
-@pytest.mark.parametrize("name", ["default", "paper_table5"])
+@pytest.mark.parametrize("name", ["default", "paper_table5", "route_duxford"])
 def test_position_against_an_independent_formulation(name):
     """Geodetic ODE vs ECEF ODE: error <= 1e-12 of the distance travelled."""
     traj = Trajectory(load_scenario(SCENARIOS / f"{name}.yaml"))

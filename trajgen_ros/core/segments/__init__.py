@@ -19,6 +19,7 @@ words.
 ``paddling``              :class:`Paddling` (eq. 10)
 ``coning_precession``     :class:`ConingPrecession` (eq. 11)
 ``custom``                :class:`Custom`, Euler rates and acceleration profiles
+``route``                 :class:`Route`, waypoints over WGS-84 (turns, climbs, speed)
 ========================  =====================================================
 
 How to add a segment type
@@ -92,8 +93,9 @@ from .flat_turn import FlatTurn  # noqa: E402
 from .hold import Hold  # noqa: E402
 from .paddling import Paddling  # noqa: E402
 from .pitch import Pitch  # noqa: E402
+from .route import Route  # noqa: E402
 from .turn import Turn  # noqa: E402
 
 __all__ = ["SEGMENT_TYPES", "SUPPORT_MODULES", "ParseContext", "Segment", "State", "meta",
            "parse_segment", "register", "Accelerate", "Coning", "ConingPrecession", "Custom",
-           "FlatTurn", "Hold", "Paddling", "Pitch", "Turn"]
+           "FlatTurn", "Hold", "Paddling", "Pitch", "Route", "Turn"]
