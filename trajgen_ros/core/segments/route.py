@@ -61,7 +61,7 @@ def geodesic_inverse(lat1, lon1, lat2, lon2):
 
     Raises
     ------
-    ValueError
+    InputError
         For nearly antipodal points, where the iteration does not converge.
     """
     f, a, b = earth.F, earth.A, earth.B
@@ -86,7 +86,8 @@ def geodesic_inverse(lat1, lon1, lat2, lon2):
         if abs(lam - prev) < 1e-14:
             break
     else:
-        raise ValueError("Vincenty's inverse formula does not converge (nearly antipodal)")
+        raise InputError("lat2, lon2", "nearly antipodal to (lat1, lon1): Vincenty's inverse "
+                         "formula does not converge", (lat2, lon2))
     u_sq = cos2_al * (a * a - b * b) / (b * b)
     big_a = 1.0 + u_sq / 16384.0 * (4096.0 + u_sq * (-768.0 + u_sq * (320.0 - 175.0 * u_sq)))
     big_b = u_sq / 1024.0 * (256.0 + u_sq * (-128.0 + u_sq * (74.0 - 47.0 * u_sq)))
@@ -276,8 +277,8 @@ class Route(Segment):
         for _ in range(MAX_SHOTS):
             turn = self._turn(dpsi, pos, euler, speed, perp, gravity_model)
             pos_s, euler_s = self._chain_end(turn, pos, euler)
-            rate_of = (self._geodesic_rate(pos_s, target) if self.legs == "geodesic"
-                       else _no_rate)
+            rate_of = (self._geodesic_rate(pos_s, target, self._wp_path(i))
+                       if self.legs == "geodesic" else _no_rate)
             straight, v_end = self._straight(parts, euler_s, speed, cruise, rate_of, perp)
             pos_e, euler_e = self._chain_end(straight, pos_s, euler_s)
             e = earth.geodetic_to_enu(lat_w, lon_w, h_w, pos_e[0], pos_e[1], pos_e[2])
@@ -391,7 +392,7 @@ class Route(Segment):
         return np.asarray(pos, dtype=float), tuple(euler)
 
     @staticmethod
-    def _geodesic_rate(pos_s, target):
+    def _geodesic_rate(pos_s, target, where):
         """
         ``total -> yaw rate``: the geodesic's mean heading rate [rad/s] over a straight part
         of ``total`` seconds, its heading change from ``pos_s`` to ``target`` over
@@ -401,9 +402,10 @@ class Route(Segment):
         """
         try:
             _, az1, az2 = geodesic_inverse(pos_s[0], pos_s[1], target[0], target[1])
-        except ValueError:
-            raise InputError("waypoints", "a leg joins nearly antipodal points (no unique "
-                             "geodesic)", None, show_value=False) from None
+        except InputError:
+            raise InputError(where, "is nearly antipodal to the start of its leg (no unique "
+                             "geodesic; use legs: rhumb or a waypoint between)", None,
+                             show_value=False) from None
         change = -math.remainder(az2 - az1, 2.0 * math.pi)   # psi = -azimuth
         return lambda total: change / total
 
