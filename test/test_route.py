@@ -52,13 +52,16 @@ ROUTE_WAYPOINTS = [
 
 
 def route_scenario(joins="smooth", legs="geodesic", waypoints=None, **limits):
-    """The mapping of a scenario: 2 s level at 20 m/s heading North, then the route."""
+    """
+    The mapping of a scenario: 2 s level at 20 m/s heading North, the route, 3 s level.
+    """
     seg = {"type": "route", "legs": legs,
            "waypoints": copy.deepcopy(waypoints or ROUTE_WAYPOINTS)}
     seg.update(limits)
     return {"origin": {"lat_deg": 52.0, "lon_deg": 10.0, "h_m": 100.0}, "joins": joins,
             "initial": {"speed_mps": 20.0}, "imu_rate_hz": 100,
-            "segments": [{"type": "hold", "duration_s": 2}, seg]}
+            "segments": [{"type": "hold", "duration_s": 2}, seg,
+                         {"type": "hold", "duration_s": 3}]}
 
 
 #: The small route in both join modes (other test modules use these).
@@ -156,9 +159,9 @@ def test_small_route_passes_every_waypoint_within_its_limits(joins, legs):
     # the 50 m climb is long enough to reach the vertical-speed limit (20 m/s, 3 m/s: 8.6 deg)
     assert margins["vertical_speed"] < 1e-9 and margins["pitch_rate"] < 1e-12
     spans = traj.segment_spans()
-    assert [s["type"] for s in spans] == ["hold", "route"]
-    assert spans[1]["t1_s"] == traj.duration
-    labels = [pc.label for pc in traj.pieces[1:]]
+    assert [s["type"] for s in spans] == ["hold", "route", "hold"]
+    assert spans[2]["t1_s"] - spans[1]["t1_s"] == pytest.approx(3.0, abs=1e-9)
+    labels = [pc.label for pc in traj.pieces[1:-1]]
     assert labels[0].startswith("leg 1 ") and labels[-1].startswith("leg 4 ")
     end = traj.evaluate(np.array([traj.duration]))
     assert abs(np.linalg.norm(end.v_n[0]) - 20.0) < 1e-9       # the last waypoint's speed
@@ -203,9 +206,9 @@ def test_cli_generates_the_shipped_route(tmp_path, capsys):
     back = np.linalg.norm(last + tr.v_n[-1] * (duration - tr.t[-1]))
     print("bag: back over the start within", back, "m")
     assert back < 1.0, back
-    spans = got.metadata.get("segments")
-    if spans is not None:
-        assert [s["type"] for s in spans] == ["hold", "route"]
+    spans = got.metadata["segments"]           # what compare attributes errors by
+    assert [(s["type"], s["name"]) for s in spans] == [("hold", None), ("route", "circuit")]
+    assert spans[1]["t1_s"] == duration
 
 
 # --------------------------------------------------------------------------- leg types

@@ -119,9 +119,13 @@ def test_classical_coning_closed_form():
     assert z_n.shape == (301, 3)
 
 
-@pytest.mark.parametrize("name", ["default", "route_duxford"])
+@pytest.mark.parametrize("name", ["default", "route_duxford", "route instant"])
 def test_continuity_at_every_boundary(name):
-    traj = Trajectory(load_scenario(SCENARIOS / f"{name}.yaml"))
+    if name == "route instant":     # a route with instant joins, between two holds
+        from test_route import ROUTE_SMALL
+        traj = Trajectory(parse_scenario(ROUTE_SMALL["instant"]))
+    else:
+        traj = Trajectory(load_scenario(SCENARIOS / f"{name}.yaml"))
     for j in range(1, len(traj.pieces)):
         tb = traj.pieces[j].t0
         left = traj.evaluate(np.array([tb]), piece=np.array([j - 1]))

@@ -1,4 +1,4 @@
-"""``type: route`` -- waypoints over WGS-84 flown with coordinated turns, climbs and speed changes."""
+"""``type: route`` -- WGS-84 waypoints flown with coordinated turns, climbs and speed changes."""
 
 import math
 from dataclasses import dataclass, field
@@ -453,8 +453,8 @@ class Route(Segment):
         if cruise > 0.0:
             add(cruise, (yaw, ZERO, ZERO), "cruise", NoseVelocity(v_now, 0.0, perp), False)
         if tr is not None and rate != 0.0:
-            add(tr, (step_profile(rate, 0.0, tr), ZERO, ZERO), "yaw-out", NoseVelocity(v_now, 0.0, perp),
-                True)
+            add(tr, (step_profile(rate, 0.0, tr), ZERO, ZERO), "yaw-out",
+                NoseVelocity(v_now, 0.0, perp), True)
         return pieces, v_now
 
     def _climb_parts(self, dh, speed):
