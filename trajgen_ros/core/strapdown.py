@@ -32,6 +32,15 @@ An update m spans ``N`` increments (``T = N dt``, nominal period; see *Time base
   The loop runs compiled (numba) when available, else as plain Python, from the same
   source (``kernel`` option; the two agree to rounding).
 
+- ``higher_order=True``: the next terms of the high-rate series (the third-order rotation
+  vector term, the second-order velocity term on the polynomial fit of the increments and
+  the third-order one; ``core.strapdown_algorithms``) and the two-step Adams-Moulton mean of
+  the velocity in the Coriolis, transport-rate and position terms (``core.strapdown_kernel``,
+  ``quadrature = 1``).  On smooth motion each of them removes a truncation that the
+  second-order forms leave: the time variation of rate and force inside an update
+  (``T^4`` per update), the cube of the rotation (``|dTheta|^2 |dTheta x dV| / 24``), and
+  ``T^2 j / 12`` of the trapezoidal mean velocity.
+
 The neglected terms are second order in ``zeta`` (|zeta| ~ 7e-7 rad at T = 0.01 s): at rest
 the split form leaves ``-1/4 zeta x (zeta x dV^n)`` per update (~7e-15 m/s at 100 Hz,
 growing as T^2 per unit time).  Measured at rest, 1 h, 45 deg, exact data: horizontal
@@ -203,6 +212,8 @@ class StrapdownIns:
     earth_rate : bool
         False treats OMEGA_IE as 0 everywhere (attitude, Coriolis).
     second_order_rotation : bool
+    higher_order : bool
+        The higher-order terms and quadrature (module doc).
     gaps : {"error", "bridge"}
     max_gap_s : float
         Longest gap ``gaps="bridge"`` fills [s].
@@ -217,7 +228,8 @@ class StrapdownIns:
     def __init__(self, *, initial: NavStates, dt: float, algorithm: str,
                  gravity_model: str = "wgs84", earth_rate: bool = True,
                  second_order_rotation: bool = False, gaps: str = "error",
-                 kernel: str = "auto", max_gap_s: float = MAX_GAP_S):
+                 kernel: str = "auto", max_gap_s: float = MAX_GAP_S,
+                 higher_order: bool = False):
         _check_choice("algorithm", algorithm, tuple(ALGORITHMS))
         if isinstance(max_gap_s, bool) or not isinstance(max_gap_s, (int, float)) \
                 or not max_gap_s > 0.0:
@@ -230,6 +242,8 @@ class StrapdownIns:
             raise InputError("earth_rate", "must be a bool", earth_rate)
         if not isinstance(second_order_rotation, (bool, np.bool_)):
             raise InputError("second_order_rotation", "must be a bool", second_order_rotation)
+        if not isinstance(higher_order, (bool, np.bool_)):
+            raise InputError("higher_order", "must be a bool", higher_order)
         try:
             dt = float(dt)
         except (TypeError, ValueError):
@@ -258,6 +272,8 @@ class StrapdownIns:
         self.gravity_model = gravity_model
         self.earth_rate = bool(earth_rate)
         self.second_order_rotation = bool(second_order_rotation)
+        self.higher_order = bool(higher_order)
+        self._quadrature = 1 if self.higher_order else 0
         self.gaps_policy = gaps
         self._w_ie = earth.OMEGA_IE if self.earth_rate else 0.0
         self._g_code = earth_scalar.gravity_code(gravity_model)
@@ -451,7 +467,8 @@ class StrapdownIns:
             self._first_without_prev = True
         phi, dv_sf, th_sum = compensate(pth[:cut], pv[:cut], self.spec.name,
                                         second_order_rotation=self.second_order_rotation,
-                                        prev_dtheta=self._last_th, prev_dv=self._last_v)
+                                        prev_dtheta=self._last_th, prev_dv=self._last_v,
+                                        higher_order=self.higher_order)
         self._last_th = pth[cut - 1].copy()
         self._last_v = pv[cut - 1].copy()
         return self._integrate(pt[n - 1:cut:n], phi, dv_sf, th_sum, self.T)
@@ -484,7 +501,8 @@ class StrapdownIns:
         self._tail_integrated = r
         th, vv = self._pend_th, self._pend_v
         phi, dv_sf, th_sum = compensate(th, vv, "single_sample",
-                                        second_order_rotation=self.second_order_rotation)
+                                        second_order_rotation=self.second_order_rotation,
+                                        higher_order=self.higher_order)
         return self._integrate(self._pend_t, phi, dv_sf, th_sum, self.dt)
 
     def report(self):
@@ -497,7 +515,8 @@ class StrapdownIns:
                          dropped_increments=self._dropped,
                          first_update_without_previous=self._first_without_prev,
                          gravity_model=self.gravity_model, earth_rate=self.earth_rate,
-                         second_order_rotation=self.second_order_rotation)
+                         second_order_rotation=self.second_order_rotation,
+                         higher_order=self.higher_order)
 
     # --- the sequential recursion ---------------------------------------------------------
 
@@ -510,13 +529,13 @@ class StrapdownIns:
                    np.empty((m, 3)), np.empty((m, 3)))
             strapdown_kernel.compiled_integrate()(
                 state, *(np.ascontiguousarray(x, dtype=float) for x in (phi, th_sum, dv_sf)),
-                float(T), self._w_ie, self._g_code, *out)
+                float(T), self._w_ie, self._g_code, *out, self._quadrature)
             self._state = state.tolist()
         else:
             out = tuple([None] * m for _ in range(7))
             strapdown_kernel.integrate(self._state, phi.tolist(), th_sum.tolist(),
                                        dv_sf.tolist(), float(T), self._w_ie, self._g_code,
-                                       *out)
+                                       *out, self._quadrature)
             out = tuple(np.array(x, dtype=float).reshape((m, w) if w > 1 else (m,))
                         for x, w in zip(out, (4, 3, 1, 1, 1, 3, 3)))
         self._updates += m
@@ -547,7 +566,7 @@ def run_ins(imu: ImuSamples, *, initial: NavStates, algorithm: str,
             gravity_model: str = "wgs84", earth_rate: bool = True,
             second_order_rotation: bool = False, tail: str = "single_sample",
             gaps: str = "error", kernel: str = "auto",
-            max_gap_s: float = None) -> InsResult:
+            max_gap_s: float = None, higher_order: bool = False) -> InsResult:
     """
     Integrate a whole increment stream.
 
@@ -574,6 +593,9 @@ def run_ins(imu: ImuSamples, *, initial: NavStates, algorithm: str,
         The low-rate loop (see :class:`StrapdownIns`).
     max_gap_s : float, optional
         Longest gap bridged [s] (default :data:`MAX_GAP_S`).
+    higher_order : bool
+        The higher-order terms and quadrature of the module doc (implies the second-order
+        rotation term).
 
     Returns
     -------
@@ -604,7 +626,8 @@ def run_ins(imu: ImuSamples, *, initial: NavStates, algorithm: str,
     ins = StrapdownIns(initial=init, dt=dt, algorithm=algorithm, gravity_model=gravity_model,
                        earth_rate=earth_rate, second_order_rotation=second_order_rotation,
                        gaps=gaps, kernel=kernel,
-                       max_gap_s=MAX_GAP_S if max_gap_s is None else max_gap_s)
+                       max_gap_s=MAX_GAP_S if max_gap_s is None else max_gap_s,
+                       higher_order=higher_order)
     body = ins._feed_parts(t, imu.dtheta, imu.dv)
     rest = ins.finish(tail=tail)
     return InsResult(states=_concat_states([init] + body + [rest]), report=ins.report())

@@ -26,14 +26,45 @@ series of ``core.coning`` (they cancel lambda^3, lambda^5, lambda^7 and leave
 Omega = 2 pi rad/s, h = 0.01 s both three_sample (-3.7e-13 rad/s, 12 % below its
 O(alpha^2) drift) and four_sample (-3.6e-13 rad/s, ~1000 times its O(alpha^2) drift) are
 limited by an O(alpha^4) secular term (``core.coning.coning_drift_exact``).
+
+``four_sample_symmetric`` has the same lag weights (the same coning drift to O(alpha^2)) but
+is symmetric under time reversal (``w_12 = w_34``, ``w_13 = w_24``) and, with the one weight
+left free, exact for angular rates quadratic in time: ``(232 (dth_1 x dth_2 + dth_3 x dth_4)
++ 178 dth_2 x dth_3 + 138 (dth_1 x dth_3 + dth_2 x dth_4) + 162 dth_1 x dth_4) / 315``
+(derived here; ``test/test_strapdown_higher_order.py`` derives it again).  The last-sample
+form of ``four_sample`` is exact only for rates linear in time: a rate ``a + c tau^2``
+(``tau`` from the middle of the update, ``h = 1``) leaves ``204/35 a x c`` per update, an
+error of the order of ``h^4`` per update, which amplitude-modulated coning (the fade of a
+cone) excites: it grows with the change of the squared amplitude, whatever the fade time.
+
+Higher-order terms (``higher_order=True``)
+------------------------------------------
+The terms above are the rotation-vector and velocity series cut after the second order in
+the body rotation, with the velocity's second-order term written for constant rate and
+specific force.  The option adds the next terms, evaluated on the polynomial fit of degree
+``N - 1`` to the update's increments (``omega(tau) = sum_k a_k tau^k``,
+``f(tau) = sum_k b_k tau^k``, ``int_(i-1)^i omega = dth_i``, ``tau`` in increment periods;
+Savage 1998 part 1 derives the algorithm coefficients from the same fit)::
+
+    theta(tau) = int_0^tau omega,   beta(tau) = 1/2 int_0^tau theta x omega
+    phi   += int_0^N [1/2 beta x omega + 1/12 theta x (theta x omega)]       (Bortz 1971,
+                                                                              3rd order)
+    dv_sf += int_0^N [beta x f + 1/2 theta x (theta x f)]                  (2nd order,
+             - |dTheta|^2 / 24 dTheta x dV                                   3rd order)
+
+The second-order velocity term replaces ``1/6 dTheta x (dTheta x dV)`` (its value for
+constant rate and force; for N = 1 the two are the same).  The third-order term is its
+constant-rate value, the third term of ``int_0^T exp([omega t x]) f dt``.  The integrals of
+the fit are exact trilinear forms of the increments (:func:`poly_tensors`).
 """
 
 from dataclasses import dataclass
 from fractions import Fraction
+from functools import lru_cache
 
 import numpy as np
 
-__all__ = ["AlgorithmSpec", "ALGORITHMS", "compensate"]
+__all__ = ["AlgorithmSpec", "ALGORITHMS", "compensate", "poly_tensors"]
 
 
 @dataclass(frozen=True)
@@ -104,13 +135,97 @@ ALGORITHMS = {
                                  (2, 3, Fraction(214, 105))), 8,
               "optimal four-sample, (54 dth_1 + 92 dth_2 + 214 dth_3)/105 x dth_4; "
               "drift -a^2 W l^8/1260"),
+        _spec("four_sample_symmetric", 4, ((0, 1, Fraction(232, 315)), (2, 3, Fraction(232, 315)),
+                                           (1, 2, Fraction(178, 315)), (0, 2, Fraction(46, 105)),
+                                           (1, 3, Fraction(46, 105)), (0, 3, Fraction(54, 105))),
+              8,
+              "four-sample, the lag weights of four_sample in the time-symmetric form exact "
+              "for quadratic rates: (232 (dth_1 x dth_2 + dth_3 x dth_4) + 178 dth_2 x dth_3 "
+              "+ 138 (dth_1 x dth_3 + dth_2 x dth_4) + 162 dth_1 x dth_4)/315; drift "
+              "-a^2 W l^8/1260"),
     )
 }
 
 
+def _inverse(mat):
+    """Inverse of a square matrix of Fractions (Gauss-Jordan, exact)."""
+    n = len(mat)
+    a = [list(row) + [Fraction(int(i == j)) for j in range(n)] for i, row in enumerate(mat)]
+    for c in range(n):
+        p = next(r for r in range(c, n) if a[r][c] != 0)
+        a[c], a[p] = a[p], a[c]
+        piv = a[c][c]
+        a[c] = [x / piv for x in a[c]]
+        for r in range(n):
+            if r != c and a[r][c] != 0:
+                f = a[r][c]
+                a[r] = [x - f * y for x, y in zip(a[r], a[c])]
+    return [row[n:] for row in a]
+
+
+@lru_cache(maxsize=None)
+def poly_tensors(n):
+    """
+    Trilinear forms of the polynomial fit to ``n`` increments (module doc).
+
+    With ``a_k``, ``b_k``, ``c_k`` the coefficients of the fits of degree ``n - 1`` to three
+    increment sequences ``x_i``, ``y_j``, ``z_q`` (``a = M^-1 x``, ``M_ik = (i^(k+1) -
+    (i-1)^(k+1)) / (k+1)``)::
+
+        sum_ijq P_ijq (x_i x y_j) x z_q = sum_kln (a_k x b_l) x c_n
+                                          N^s / ((k+1)(k+l+2) s)
+        sum_ijq Q_ijq x_i x (y_j x z_q) = sum_kln a_k x (b_l x c_n) N^s / ((k+1)(l+1) s)
+
+    with ``s = k + l + n + 3``: ``2 int_0^N beta x f`` and ``int_0^N theta x (theta x f)``
+    when ``x = y = dtheta``, ``z = dv``.
+
+    Parameters
+    ----------
+    n : int
+        Increments per update N.
+
+    Returns
+    -------
+    P, Q : ndarray, shape (n, n, n)
+    """
+    m = _inverse([[Fraction(i ** (k + 1) - (i - 1) ** (k + 1), k + 1) for k in range(n)]
+                  for i in range(1, n + 1)])
+    rng = range(n)
+
+    def lift(weight):
+        out = np.zeros((n, n, n))
+        for k in rng:
+            for ll in rng:
+                for nn in rng:
+                    w = weight(k, ll, nn) * Fraction(n) ** (k + ll + nn + 3)
+                    for i in rng:
+                        for j in rng:
+                            for q in rng:
+                                out[i, j, q] += float(w * m[k][i] * m[ll][j] * m[nn][q])
+        return out
+
+    p = lift(lambda k, ll, nn: Fraction(1, (k + 1) * (k + ll + 2) * (k + ll + nn + 3)))
+    q = lift(lambda k, ll, nn: Fraction(1, (k + 1) * (ll + 1) * (k + ll + nn + 3)))
+    return p, q
+
+
+def _cross_cross_left(p, x, y, z):
+    """``sum_ijq p_ijq (x_i x y_j) x z_q`` per update; x, y, z shape (M, N, 3)."""
+    xy = np.cross(x[:, :, None, :], y[:, None, :, :])
+    w = np.einsum("ijq,mqc->mijc", p, z)
+    return np.cross(xy, w).sum(axis=(1, 2))
+
+
+def _cross_cross_right(q, x, y, z):
+    """``sum_ijq q_ijq x_i x (y_j x z_q)`` per update; x, y, z shape (M, N, 3)."""
+    yz = np.cross(y[:, :, None, :], z[:, None, :, :])
+    w = np.einsum("ijq,mjqc->mic", q, yz)
+    return np.cross(x, w).sum(axis=1)
+
+
 
 def compensate(dtheta, dv, algorithm, *, second_order_rotation=False, prev_dtheta=None,
-               prev_dv=None):
+               prev_dv=None, higher_order=False):
     """
     High-rate part for whole updates, vectorized: rotation vectors and body velocity
     increments.
@@ -125,6 +240,9 @@ def compensate(dtheta, dv, algorithm, *, second_order_rotation=False, prev_dthet
         Add ``1/6 dTheta x (dTheta x dV)`` (Savage 1998).
     prev_dtheta, prev_dv : array_like, shape (3,), optional
         The increment before the first one (``one_plus_previous``); zeros when unknown.
+    higher_order : bool
+        Add the third-order rotation-vector term, and the second- and third-order velocity
+        terms on the polynomial fit (module doc); implies the second-order rotation term.
 
     Returns
     -------
@@ -156,6 +274,11 @@ def compensate(dtheta, dv, algorithm, *, second_order_rotation=False, prev_dthet
         b_th, b_v = th[:, j], vv[:, j]
         phi += kf * np.cross(a_th, b_th)
         dv_sf += kf * (np.cross(a_th, b_v) + np.cross(a_v, b_th))
-    if second_order_rotation:
+    if higher_order:
+        p, q = poly_tensors(n)
+        phi += 0.25 * _cross_cross_left(p, th, th, th) + _cross_cross_right(q, th, th, th) / 12.0
+        dv_sf += 0.5 * (_cross_cross_left(p, th, th, vv) + _cross_cross_right(q, th, th, vv))
+        dv_sf -= (th_sum * th_sum).sum(axis=1)[:, None] * np.cross(th_sum, v_sum) / 24.0
+    elif second_order_rotation:
         dv_sf += np.cross(th_sum, np.cross(th_sum, v_sum)) / 6.0
     return phi, dv_sf, th_sum

@@ -19,6 +19,15 @@ gravity/Coriolis velocity increments)::
     attitude_update    q_nb(m) = q(-zeta') q_nb(m-1) q_b(m-1)b(m)
     update_average_rates  the outputs omega_nb_b = (dTheta - C_n^b zeta')/T, a_n = dv_n/T
 
+The velocity-dependent terms (Coriolis, zeta', position) use the velocity at the middle of
+the update (extrapolated) or the trapezoidal average: second order, an error of the order of
+``T^2 j`` in the average velocity (``j`` = jerk), which the transport rate carries into the
+attitude and the Coriolis term into the velocity.  With ``quadrature = 1``
+(:data:`QUADRATURES` ``"adams_moulton"``) they use instead the two-step Adams-Moulton mean
+``v_avg = v_(m-1) + (5 (v_m - v_(m-1)) + (v_(m-1) - v_(m-2))) / 12``, exact for velocities
+quadratic in time (``v_(m-1) - v_(m-2) = T a_n`` of the previous update, carried in the
+state), and the Coriolis term is corrected once with it (:func:`adams_moulton_average`).
+
 :func:`integrate` chains them over a block of updates.  It runs as plain Python, or, when
 numba is installed, compiled by :func:`compiled_integrate` from the same source (the steps
 and the ``core.earth_scalar`` formulas they call), with the same arithmetic; the two agree
@@ -41,8 +50,9 @@ import numpy as np
 from . import earth, earth_scalar
 from .earth_scalar import earth_rate_n, gravity, radii, transport_rate_n
 
-__all__ = ["KERNELS", "STATE_SIZE", "mid_interval", "mid_interval_rates", "velocity_rotation",
-           "velocity_update", "position_update", "nav_rotation", "attitude_update",
+__all__ = ["KERNELS", "QUADRATURES", "STATE_SIZE", "mid_interval", "mid_interval_rates",
+           "velocity_rotation", "velocity_update", "adams_moulton_average", "position_step",
+           "position_update", "nav_rotation", "attitude_update",
            "rotation_quaternion", "update_average_rates", "integrate", "compiled_integrate", "compiled_available",
            "compiled_unavailable_reason"]
 
@@ -50,6 +60,8 @@ __all__ = ["KERNELS", "STATE_SIZE", "mid_interval", "mid_interval_rates", "veloc
 KERNELS = ("auto", "compiled", "python")
 #: Length of the state vector carried between blocks (see the module docstring).
 STATE_SIZE = 18
+#: Quadratures of the velocity-dependent terms, by ``quadrature`` code (module docstring).
+QUADRATURES = ("midpoint", "adams_moulton")
 
 
 def mid_interval(ve, vn, vu, lat, h, ae, an, au, lat_rate, h_rate, half_t):
@@ -146,6 +158,45 @@ def _kahan(x, comp, dx):
     return s, (s - x) - y
 
 
+def adams_moulton_average(ve, vn, vu, ve1, vn1, vu1, ae, an, au, T):
+    """
+    Average velocity over the update by the two-step Adams-Moulton rule:
+    ``v_avg = v_(m-1) + (5 (v_m - v_(m-1)) + T a) / 12`` with ``a = (v_(m-1) - v_(m-2)) / T``
+    the previous update's average acceleration; exact for velocities quadratic in time
+    (error ``T^3 v^(3) / 24``, against ``T^2 v^(2) / 12`` of the trapezoid).
+
+    Returns
+    -------
+    ve_a, vn_a, vu_a : float
+    """
+    return (ve + (5.0 * (ve1 - ve) + T * ae) / 12.0, vn + (5.0 * (vn1 - vn) + T * an) / 12.0,
+            vu + (5.0 * (vu1 - vu) + T * au) / 12.0)
+
+
+def position_step(lat, lon, h, c_lat, c_lon, c_h, vea, vna, vua, r_m, r_n, cos_lat, T):
+    """
+    Position update with a given average velocity over the update (Savage 1998 part 2,
+    position update in geodetic coordinates): ``h += vU_avg T``,
+    ``lat += vN_avg T / (R_M + h_avg)``, ``lon += vE_avg T / ((R_N + h_avg) cos lat_mid)``,
+    summed with Kahan compensation (see :func:`position_update`).
+
+    Returns
+    -------
+    lat, lon, h, c_lat, c_lon, c_h : float
+        New position and compensations.
+    h_a, d_lat : float
+        Mid height and the latitude step.
+    """
+    dh = vua * T
+    ha = h + 0.5 * dh
+    dlat = vna * T / (r_m + ha)
+    dlon = vea * T / ((r_n + ha) * cos_lat)
+    h1, c_h = _kahan(h, c_h, dh)
+    lat1, c_lat = _kahan(lat, c_lat, dlat)
+    lon1, c_lon = _kahan(lon, c_lon, dlon)
+    return lat1, lon1, h1, c_lat, c_lon, c_h, ha, dlat
+
+
 def position_update(lat, lon, h, c_lat, c_lon, c_h, ve, vn, vu, ve1, vn1, vu1, r_m, r_n,
                     cos_lat, T):
     """
@@ -166,13 +217,8 @@ def position_update(lat, lon, h, c_lat, c_lon, c_h, ve, vn, vu, ve1, vn1, vu1, r
     vea = 0.5 * (ve + ve1)
     vna = 0.5 * (vn + vn1)
     vua = 0.5 * (vu + vu1)
-    dh = vua * T
-    ha = h + 0.5 * dh
-    dlat = vna * T / (r_m + ha)
-    dlon = vea * T / ((r_n + ha) * cos_lat)
-    h1, c_h = _kahan(h, c_h, dh)
-    lat1, c_lat = _kahan(lat, c_lat, dlat)
-    lon1, c_lon = _kahan(lon, c_lon, dlon)
+    lat1, lon1, h1, c_lat, c_lon, c_h, ha, dlat = position_step(
+        lat, lon, h, c_lat, c_lon, c_h, vea, vna, vua, r_m, r_n, cos_lat, T)
     return lat1, lon1, h1, c_lat, c_lon, c_h, vea, vna, vua, ha, dlat
 
 
@@ -263,7 +309,7 @@ def update_average_rates(qx, qy, qz, qw, thx, thy, thz, ze, zn, zu, dve, dvn, dv
 
 
 def integrate(state, phi, dtheta_sum, dv_sf, T, w_ie, g_code, out_q, out_v, out_lat,
-              out_lon, out_h, out_omega, out_acc):
+              out_lon, out_h, out_omega, out_acc, quadrature=0):
     """
     Run the updates of one block in sequence.
 
@@ -283,6 +329,9 @@ def integrate(state, phi, dtheta_sum, dv_sf, T, w_ie, g_code, out_q, out_v, out_
     out_q, out_v, out_lat, out_lon, out_h, out_omega, out_acc : list or ndarray, length M
         Receive per update q_nb (4), v_n (3), lat, lon, h, and the update-average
         omega_nb_b (3) and a_n (3) (:func:`update_average_rates`).
+    quadrature : int
+        Index into :data:`QUADRATURES` of the velocity-dependent terms: 0 the mid-interval
+        extrapolation and the trapezoid, 1 the Adams-Moulton mean (module docstring).
 
     The same code runs on Python lists (plain Python) and on float arrays (compiled).
     """
@@ -303,8 +352,17 @@ def integrate(state, phi, dtheta_sum, dv_sf, T, w_ie, g_code, out_q, out_v, out_
         dve, dvn, dvu = velocity_rotation(qx, qy, qz, qw, bx, by, bz, ze, zn, zu)
         ve1, vn1, vu1 = velocity_update(ve, vn, vu, dve, dvn, dvu, ve_m, vn_m, vu_m, wie_n,
                                         wie_u, wen_e, wen_n, wen_u, g, T)
-        lat1, lon1, h1, c_lat, c_lon, c_h, vea, vna, vua, ha, dlat = position_update(
-            lat, lon, h, c_lat, c_lon, c_h, ve, vn, vu, ve1, vn1, vu1, r_m, r_n, cl, T)
+        if quadrature == 1:
+            # corrector: the Coriolis term with the Adams-Moulton mean of the predicted v_m
+            vea, vna, vua = adams_moulton_average(ve, vn, vu, ve1, vn1, vu1, ae, an, au, T)
+            ve1, vn1, vu1 = velocity_update(ve, vn, vu, dve, dvn, dvu, vea, vna, vua, wie_n,
+                                            wie_u, wen_e, wen_n, wen_u, g, T)
+            vea, vna, vua = adams_moulton_average(ve, vn, vu, ve1, vn1, vu1, ae, an, au, T)
+            lat1, lon1, h1, c_lat, c_lon, c_h, ha, dlat = position_step(
+                lat, lon, h, c_lat, c_lon, c_h, vea, vna, vua, r_m, r_n, cl, T)
+        else:
+            lat1, lon1, h1, c_lat, c_lon, c_h, vea, vna, vua, ha, dlat = position_update(
+                lat, lon, h, c_lat, c_lon, c_h, ve, vn, vu, ve1, vn1, vu1, r_m, r_n, cl, T)
         ze, zn, zu = nav_rotation(vea, vna, ha, r_m, r_n, wie_n, wie_u, tl, T)
         px, py, pz = phi[m]
         qbx, qby, qbz, qbw = rotation_quaternion(px, py, pz)
@@ -340,7 +398,7 @@ _COMPILED_FUNCTIONS = (
     (earth_scalar, "gravity"), (earth_scalar, "earth_rate_n"),
     (earth_scalar, "transport_rate_n"), (None, "mid_interval"), (None, "mid_interval_rates"),
     (None, "velocity_rotation"), (None, "velocity_update"), (None, "_kahan"),
-    (None, "position_update"), (None, "nav_rotation"), (None, "attitude_update"),
+    (None, "adams_moulton_average"), (None, "position_step"), (None, "position_update"), (None, "nav_rotation"), (None, "attitude_update"),
     (None, "rotation_quaternion"), (None, "update_average_rates"), (None, "integrate"))
 
 _compiled = {}
@@ -408,5 +466,6 @@ def _build():
     # compile (or load from the cache) now, for the argument types the INS passes, so that
     # the first block of a stream does not wait for it
     e3, e1 = np.empty((0, 3)), np.empty(0)
-    fn(np.zeros(STATE_SIZE), e3, e3, e3, 1.0, 0.0, 0, np.empty((0, 4)), e3, e1, e1, e1, e3, e3)
+    fn(np.zeros(STATE_SIZE), e3, e3, e3, 1.0, 0.0, 0, np.empty((0, 4)), e3, e1, e1, e1, e3, e3,
+       0)
     return fn

@@ -39,6 +39,8 @@ class InsReport:
         ``one_plus_previous``: the first update had no previous increment (single-sample
         form used for it).
     gravity_model, earth_rate, second_order_rotation : as given.
+    higher_order : bool
+        As given (the higher-order terms and quadrature of ``core.strapdown``).
     """
 
     algorithm: str
@@ -55,6 +57,7 @@ class InsReport:
     gravity_model: str
     earth_rate: bool
     second_order_rotation: bool
+    higher_order: bool = False
 
     def messages(self):
         """Human-readable notes on everything that was not a plain N-increment update."""
