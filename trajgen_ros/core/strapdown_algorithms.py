@@ -193,15 +193,18 @@ def poly_tensors(n):
     rng = range(n)
 
     def lift(weight):
+        # exact contraction, one index at a time (the entries cancel heavily in floats)
+        c = {(k, ll, nn): weight(k, ll, nn) * Fraction(n) ** (k + ll + nn + 3)
+             for k in rng for ll in rng for nn in rng}
+        c = {(i, ll, nn): sum(c[k, ll, nn] * m[k][i] for k in rng)
+             for i in rng for ll in rng for nn in rng}
+        c = {(i, j, nn): sum(c[i, ll, nn] * m[ll][j] for ll in rng)
+             for i in rng for j in rng for nn in rng}
+        c = {(i, j, q): sum(c[i, j, nn] * m[nn][q] for nn in rng)
+             for i in rng for j in rng for q in rng}
         out = np.zeros((n, n, n))
-        for k in rng:
-            for ll in rng:
-                for nn in rng:
-                    w = weight(k, ll, nn) * Fraction(n) ** (k + ll + nn + 3)
-                    for i in rng:
-                        for j in rng:
-                            for q in rng:
-                                out[i, j, q] += float(w * m[k][i] * m[ll][j] * m[nn][q])
+        for key, val in c.items():
+            out[key] = float(val)
         return out
 
     p = lift(lambda k, ll, nn: Fraction(1, (k + 1) * (k + ll + 2) * (k + ll + nn + 3)))
