@@ -130,6 +130,11 @@ def build_parser():
                    help="read imu/delta_* (default) or imu/data_raw x nominal period")
     i.add_argument("--second-order-rotation", action="store_true",
                    help="add (1/6) dTheta x (dTheta x dV) to the velocity rotation term")
+    i.add_argument("--higher-order", action="store_true",
+                   help="add the next terms of the rotation-vector and velocity series (on "
+                        "the polynomial fit of each update's increments) and integrate the "
+                        "Coriolis, transport-rate and position terms with the Adams-Moulton "
+                        "mean velocity (implies --second-order-rotation)")
     i.add_argument("--gaps", choices=("error", "bridge"), default="error",
                    help="missing increments: stop with an error (default) or bridge them by "
                         "interpolation, counted in the output")
@@ -355,7 +360,8 @@ def cmd_ins(args):
     with Progress("ins", "msg") as progress:
         res = ins_bag(args.input, args.output, algorithm=args.algorithm, source=args.source,
                       gravity_model=args.gravity_model, earth_rate=args.earth_rate,
-                      second_order_rotation=args.second_order_rotation, gaps=args.gaps,
+                      second_order_rotation=args.second_order_rotation,
+                      higher_order=args.higher_order, gaps=args.gaps,
                       max_gap_s=args.max_gap_s,
                       imu_dt=1.0 / args.imu_rate if args.imu_rate else None,
                       storage=args.storage, progress=progress)

@@ -97,7 +97,8 @@ def _initial(truth, i, t_start, origin, start_ns):
 
 
 def ins_bag(input_bag, output_bag, *, algorithm, source="increments", gravity_model=None,
-            earth_rate=None, second_order_rotation=False, gaps="error", max_gap_s=MAX_GAP_S,
+            earth_rate=None, second_order_rotation=False, higher_order=False, gaps="error",
+            max_gap_s=MAX_GAP_S,
             imu_dt=None, storage="mcap", window=WINDOW_MESSAGES, out=None, progress=None):
     """
     Run the INS over a bag and write the output bag, in windows.
@@ -112,7 +113,7 @@ def ins_bag(input_bag, output_bag, *, algorithm, source="increments", gravity_mo
         ``/imu/delta_*`` (exact), or ``/imu/data_raw`` times the nominal period.
     gravity_model, earth_rate : optional
         Default: the metadata's, else ``wgs84`` and True (each assumption is a note).
-    second_order_rotation, gaps, max_gap_s
+    second_order_rotation, higher_order, gaps, max_gap_s
         As :class:`StrapdownIns`.
     imu_dt : float, optional
         IMU period [s]; default the metadata's, else :func:`core.stream.imu_period_ns`.
@@ -181,8 +182,8 @@ def ins_bag(input_bag, output_bag, *, algorithm, source="increments", gravity_mo
             writer.add_topic(m.TOPIC_INS_ODOM, m.ODOMETRY)
             writer.add_topic(m.TOPIC_INS_FIX, m.NAVSATFIX)
             run = _Run(stream, setup, writer, keep, imu_topics, dt=dt, algorithm=algorithm,
-                       model=model, second_order_rotation=second_order_rotation, gaps=gaps,
-                       max_gap_s=max_gap_s)
+                       model=model, second_order_rotation=second_order_rotation,
+                       higher_order=higher_order, gaps=gaps, max_gap_s=max_gap_s)
             result = run.go(window, progress)
             writer.close()
         except BaseException:
@@ -206,7 +207,7 @@ class _Run:
     """The state of one streamed INS run (see :func:`ins_bag`)."""
 
     def __init__(self, stream, setup, writer, keep, imu_topics, *, dt, algorithm, model,
-                 second_order_rotation, gaps, max_gap_s):
+                 second_order_rotation, higher_order, gaps, max_gap_s):
         self.stream, self.setup, self.keep = stream, setup, set(keep)
         self.output = _OrderedOutput(writer, keep + [m.TOPIC_INS_ODOM, m.TOPIC_INS_FIX])
         self.imu_topics = imu_topics
@@ -217,8 +218,8 @@ class _Run:
         self.dt = dt
         self.kw = dict(algorithm=algorithm, gravity_model=model["gravity_model"],
                        earth_rate=bool(model["earth_rate"]),
-                       second_order_rotation=second_order_rotation, gaps=gaps,
-                       max_gap_s=max_gap_s)
+                       second_order_rotation=second_order_rotation,
+                       higher_order=higher_order, gaps=gaps, max_gap_s=max_gap_s)
         self.start = Fraction(setup.start_time_ns, 10 ** 9)   # exact at epoch scale
         self.ins = None
         self.held = []          # paired increments before the INS starts
