@@ -80,7 +80,8 @@ def test_four_sample_symmetric_is_the_symmetric_optimal_form_exact_for_quadratic
 
     roots = []
     for k, ll in ((0, 3), (1, 2)):
-        e0, e1 = _coning_error(family(Fraction(0)), 4, k, ll), _coning_error(family(Fraction(1)), 4, k, ll)
+        e0 = _coning_error(family(Fraction(0)), 4, k, ll)
+        e1 = _coning_error(family(Fraction(1)), 4, k, ll)
         roots.append(-e0 / (e1 - e0))
     assert roots == [Fraction(232, 315), Fraction(232, 315)]
     assert spec.pairs == tuple((i, j, Fraction(c)) for i, j, c in family(roots[0]))
@@ -303,9 +304,66 @@ def test_smooth_default_within_1e10_rad_and_1e7_mps_with_higher_order():
     e2 = _default_errors(200.0, RUNS)
     att_f, att_f_ho = e1["four_sample", False][0], e1["four_sample", True][0]
     assert att_f > 1e-8 and abs(att_f_ho / att_f - 1.0) < 0.01
-    assert e1["four_sample", False][0] / e2["four_sample", False][0] == pytest.approx(8.0, rel=0.05)
+    ratio = e1["four_sample", False][0] / e2["four_sample", False][0]
+    assert ratio == pytest.approx(8.0, rel=0.05)
     assert e1["three_sample", False][1] > 1e-7
     assert e1["three_sample", False][1] / e2["three_sample", False][1] > 6.0
-    assert e1["three_sample", False][0] / e2["three_sample", False][0] == pytest.approx(4.0, rel=0.05)
-    assert e1["three_sample", True][1] / e2["three_sample", True][1] == pytest.approx(4.0, rel=0.15)
+    ratio = e1["three_sample", False][0] / e2["three_sample", False][0]
+    assert ratio == pytest.approx(4.0, rel=0.05)
+    ratio = e1["three_sample", True][1] / e2["three_sample", True][1]
+    assert ratio == pytest.approx(4.0, rel=0.15)
     assert e1["three_sample", True][0] / e2["three_sample", True][0] > 12.0
+
+
+def test_exact_update_inputs_leave_only_the_low_rate_error():
+    """
+    Attribution on the smooth default (100 Hz, updates of 3 increments, gravity ``paper``):
+    the exact rotation vector of each update (from the truth attitudes and the exact
+    navigation-frame rotation) and the exact specific-force increment (the truth velocity
+    change less the exactly integrated gravity and Coriolis, in the kernel's
+    ``(I - 1/2 [zeta x]) C_b^n`` convention) fed to the low-rate loop in place of the
+    algorithm's.  What is left is the low-rate part alone: with the mid-interval /
+    trapezoidal velocity 7.5e-11 rad (the transport rate) and 2.4e-7 m/s (the Coriolis
+    term, given back by the end of the run: below 3e-8 m/s there), with the Adams-Moulton
+    mean below 3e-12 rad and 1e-8 m/s.  So the increments and the joins are right to that
+    level, and the rest of the errors of ``test_smooth_default_within_...`` is the
+    high-rate algorithms' truncation.
+    """
+    from trajgen_ros.core import imu as imu_mod
+    from trajgen_ros.core.rotation import mat_to_quat
+    from trajgen_ros.core.strapdown import StrapdownIns
+    from trajgen_ros.core.trajectory import rfu_to_flu
+
+    sc = load_scenario(SCENARIOS / "default.yaml")
+    sc = dataclasses.replace(sc, gravity_model="paper")
+    g = generate(sc, ideal=True)
+    n, dt = 3, 1.0 / sc.imu_rate_hz
+    T = n * dt
+    m = len(g.ideal_imu.t) // n
+    t_end = g.ideal_imu.t[n - 1:m * n:n]
+    tr = g.trajectory.evaluate(np.concatenate([[t_end[0] - T], t_end]))
+    prev, nxt = (imu_mod._index(tr, slice(0, m)), imu_mod._index(tr, slice(1, m + 1)))
+    c_nn = imu_mod.nav_frame_rotation(g.trajectory, prev, nxt, T)
+    c_bb = np.einsum("nij,njk,nlk->nil", prev.mat_bn, c_nn, nxt.mat_bn)
+    phi = rfu_to_flu(quat_to_rotvec(mat_to_quat(c_bb)))
+    zeta = quat_to_rotvec(mat_to_quat(c_nn))
+    dv_gc = imu_mod.gravity_coriolis_increments(g.trajectory, t_end, T, t_start=t_end[0] - T)
+    dv_n = nxt.v_n - prev.v_n - dv_gc
+    # solve (I - 1/2 [zeta x]) x = dv_n, then into b(m-1)
+    u = -0.5 * zeta
+    ub = np.sum(u * dv_n, axis=1, keepdims=True)
+    x = (dv_n + ub * u - np.cross(u, dv_n)) / (1.0 + np.sum(u * u, axis=1, keepdims=True))
+    dv_sf = rfu_to_flu(np.einsum("nij,nj->ni", prev.mat_bn, x))
+    res = {}
+    for ho in (False, True):
+        ins = StrapdownIns(initial=g.truth, dt=dt, algorithm="three_sample",
+                           gravity_model="paper", higher_order=ho)
+        states = ins._integrate(t_end, phi, dv_sf, phi, T)
+        e = evaluate.errors(states, g.truth)
+        vel = np.linalg.norm(e.velocity_mps, axis=1)
+        res[ho] = (float(e.attitude_rad.max()), float(vel.max()), float(vel[-1]))
+        print(f"exact high-rate inputs, higher_order={ho}: attitude {res[ho][0]:.2e} rad, "
+              f"velocity max {res[ho][1]:.2e}, final {res[ho][2]:.2e} m/s")
+    assert 5e-11 < res[False][0] < 1e-10
+    assert 1e-7 < res[False][1] < 4e-7 and res[False][2] < 3e-8
+    assert res[True][0] < 3e-12 and res[True][1] < 1e-8
