@@ -367,3 +367,41 @@ def test_exact_update_inputs_leave_only_the_low_rate_error():
     assert 5e-11 < res[False][0] < 1e-10
     assert 1e-7 < res[False][1] < 4e-7 and res[False][2] < 3e-8
     assert res[True][0] < 3e-12 and res[True][1] < 1e-8
+
+
+SHORT = """\
+name: smooth_turn
+origin: {lat_deg: 45.0, lon_deg: 10.0, h_m: 100.0}
+initial: {speed_mps: 15.0}
+joins: smooth
+gravity_model: paper
+imu_errors: ideal
+segments:
+  - {type: turn, bank_deg: 25, roll_rate_dps: 10, heading_change_deg: 45, transition_s: 1.0}
+"""
+
+
+def test_cli_ins_higher_order(tmp_path):
+    """
+    ``trajgen ins --higher-order`` reaches the core option: on a smooth coordinated turn
+    (ideal data) the velocity error falls by more than ten against
+    ``--second-order-rotation`` alone (the cube of the rotation in the turn and the time
+    variation inside the updates in the roll-in and roll-out).
+    """
+    import json
+
+    from trajgen_ros.apps import cli
+
+    path = tmp_path / "s.yaml"
+    path.write_text(SHORT)
+    src = tmp_path / "src"
+    assert cli.main(["generate", str(path), "-o", str(src)]) == 0
+    vel = {}
+    for flag in ("--second-order-rotation", "--higher-order"):
+        est, js = tmp_path / f"est{flag}", tmp_path / f"c{flag}.json"
+        assert cli.main(["ins", str(src), "-o", str(est), "--algorithm", "three_sample",
+                         flag]) == 0
+        assert cli.main(["compare", str(est), "--json", str(js)]) == 0
+        vel[flag] = json.loads(js.read_text())["velocity_error_mps"]["max"]
+    print(vel)
+    assert vel["--higher-order"] * 10 < vel["--second-order-rotation"]
