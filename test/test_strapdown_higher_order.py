@@ -8,8 +8,9 @@ What limits the reference INS on smooth motion, and the terms that lift the limi
   ``a + c tau^2`` leaves ``204/35 a x c`` (``h = 1``), i.e. an error of order ``h^4`` per
   update, where the symmetric forms leave nothing at that order.
 - ``higher_order``: on one update of polynomial rate and specific force, integrated by RK4
-  to rounding, the error of the rotation vector falls from third to fourth order in the
-  rate amplitude and that of the velocity increment from second to third order.
+  to rounding, the error of the rotation vector falls from third to fifth order in the
+  rate amplitude and that of the velocity increment from second to third order; under
+  classical coning it removes the O(alpha^4) secular drift and leaves the O(alpha^2) one.
 - The Adams-Moulton mean velocity is exact for quadratic velocities; the compiled and the
   Python kernels agree with it.
 - The smooth default scenario (ideal, gravity ``paper``): the issue's accuracy with
@@ -193,8 +194,9 @@ def test_higher_order_raises_the_order_in_the_rate(alg):
     the series.  Halving the rate amplitude s: the second-order forms leave a rotation
     vector error of order s^3 (the Bortz term 1/12 phi x (phi x omega) and 1/2 beta x omega)
     and a velocity error of order s^2 (the time variation of rate and force inside the
-    update in the second-order term); ``higher_order`` leaves s^4 and s^3.  The ratios are
-    within 10 % of 2^p, and at s = 0.02 ``higher_order`` is at least 20 times better.
+    update in the second-order term); ``higher_order`` leaves s^5 (the third and fourth
+    orders are exact on the fit) and s^3.  The ratios are within 10 % of 2^p, and at
+    s = 0.02 ``higher_order`` is at least 20 times better.
     """
     n = ALGORITHMS[alg].n
     err = {}
@@ -203,7 +205,7 @@ def test_higher_order_raises_the_order_in_the_rate(alg):
         for ho in (False, True):
             phi, dv_sf, _ = compensate(th, dv, alg, second_order_rotation=True, higher_order=ho)
             err[s, ho] = (np.linalg.norm(phi[0] - phi_x), np.linalg.norm(dv_sf[0] - dv_x))
-    for ho, (p_att, p_vel) in ((False, (3, 2)), (True, (4, 3))):
+    for ho, (p_att, p_vel) in ((False, (3, 2)), (True, (5, 3))):
         r_att = err[0.02, ho][0] / err[0.01, ho][0]
         r_vel = err[0.02, ho][1] / err[0.01, ho][1]
         print(f"{alg} higher_order={ho}: attitude {err[0.02, ho][0]:.2e} (ratio {r_att:.2f}), "
@@ -212,6 +214,46 @@ def test_higher_order_raises_the_order_in_the_rate(alg):
         assert r_vel == pytest.approx(2 ** p_vel, rel=0.1)
     assert err[0.02, True][0] * 20 < err[0.02, False][0]
     assert err[0.02, True][1] * 20 < err[0.02, False][1]
+
+
+@pytest.mark.parametrize("alg, alpha_deg", [("three_sample", 1.0), ("four_sample_symmetric", 1.0),
+                                            ("four_sample_symmetric", 0.5)])
+def test_higher_order_under_classical_coning_leaves_the_o2_drift(alg, alpha_deg):
+    """
+    Classical coning, 1 Hz, 100 Hz increments, inertial space: the drift about the cone
+    axis of the second-order forms is the algorithm's exact drift (``coning_drift_exact``,
+    which holds an O(alpha^4) secular part: -4.4e-14 rad/s for ``four_sample_symmetric``
+    at 1 deg, 120 times its O(alpha^2) drift); with ``higher_order`` (the third and fourth
+    orders of the rotation vector) that part is gone: ``four_sample_symmetric`` is below
+    its O(alpha^2) drift in magnitude (-1.8e-16 rad/s against -3.7e-16; the rest is its
+    next order in lambda and rounding), at least 30 times below the second-order forms;
+    ``three_sample`` (whose O(alpha^4) part comes mostly from its own coning term) is not
+    made worse.
+    """
+    from trajgen_ros.apps.proof import fit_slope, rest_state
+    from trajgen_ros.core import coning
+    from trajgen_ros.core.rotation import quat_conj
+
+    a, W, h = math.radians(alpha_deg), 2.0 * math.pi, 0.01
+    imu = coning.classical_coning_increments(a, W, h, 4800)
+    init = rest_state(0.0, coning.classical_coning_attitude(a, W, np.array([0.0]))[0])
+    drift = {}
+    for ho in (False, True):
+        s = run_ins(imu, initial=init, algorithm=alg, earth_rate=False, gravity_model="none",
+                    tail="drop", higher_order=ho).states
+        err = quat_to_rotvec(quat_multiply(s.q_nb, quat_conj(
+            coning.classical_coning_attitude(a, W, s.t))))
+        drift[ho] = fit_slope(s.t[2:], err[2:, 2])[0]
+    exact = coning.coning_drift_exact(alg, a, W, h)
+    o2 = coning.coning_drift_o2(alg, a, W, h)
+    print(f"{alg} {alpha_deg} deg: drift {drift[False]:.3e} -> {drift[True]:.3e} rad/s "
+          f"(exact {exact:.3e}, O(a^2) {o2:.3e})")
+    assert drift[False] == pytest.approx(exact, rel=1e-3)
+    if alg == "three_sample":
+        assert abs(drift[True]) <= abs(drift[False])
+    else:
+        assert abs(drift[True]) <= abs(o2)
+        assert abs(drift[True]) * 30 < abs(drift[False])
 
 
 def test_higher_order_must_be_a_bool():
@@ -283,8 +325,8 @@ def test_smooth_default_within_1e10_rad_and_1e7_mps_with_higher_order():
     The smooth default scenario, ideal data, gravity ``paper``, 100 Hz:
 
     - ``three_sample`` and ``four_sample_symmetric`` with ``higher_order`` stay within
-      1e-10 rad and 1e-7 m/s over the whole run (measured 4.2e-11 rad, 2.2e-8 m/s and
-      8.6e-11 rad, 4.0e-8 m/s).
+      1e-10 rad and 1e-7 m/s over the whole run (measured 2.1e-11 rad, 2.2e-8 m/s and
+      3.2e-12 rad, 4.0e-8 m/s).
     - With the second-order forms only, ``three_sample`` leaves 9.9e-7 m/s: at 200 Hz the
       velocity error falls by more than 6 (the T^4-per-update terms dominate: the time
       variation of rate and force in the second-order term, the third-order rotation in
@@ -313,6 +355,7 @@ def test_smooth_default_within_1e10_rad_and_1e7_mps_with_higher_order():
     ratio = e1["three_sample", True][1] / e2["three_sample", True][1]
     assert ratio == pytest.approx(4.0, rel=0.15)
     assert e1["three_sample", True][0] / e2["three_sample", True][0] > 12.0
+    assert e1["four_sample_symmetric", True][0] < 1e-11
 
 
 def test_exact_update_inputs_leave_only_the_low_rate_error():

@@ -47,15 +47,24 @@ specific force.  The option adds the next terms, evaluated on the polynomial fit
 Savage 1998 part 1 derives the algorithm coefficients from the same fit)::
 
     theta(tau) = int_0^tau omega,   beta(tau) = 1/2 int_0^tau theta x omega
-    phi   += int_0^N [1/2 beta x omega + 1/12 theta x (theta x omega)]       (Bortz 1971,
-                                                                              3rd order)
+    gamma(tau) = int_0^tau [1/2 beta x omega + 1/12 theta x (theta x omega)]
+    delta(tau) = int_0^tau [1/2 gamma x omega
+                            + 1/12 (theta x (beta x omega) + beta x (theta x omega))]
+    phi   += gamma(N) + delta(N)             (Bortz 1971, 3rd and 4th order: the rotation
+                                              vector equation with 1/12 for its last term)
     dv_sf += int_0^N [beta x f + 1/2 theta x (theta x f)]                  (2nd order,
              - |dTheta|^2 / 24 dTheta x dV                                   3rd order)
 
-The second-order velocity term replaces ``1/6 dTheta x (dTheta x dV)`` (its value for
-constant rate and force; for N = 1 the two are the same).  The third-order term is its
+The rotation vector takes the third and the fourth order together: under classical coning
+their secular parts (about the cone axis, O(alpha^4 lambda^4)) cancel at leading order, so
+the third order alone would drift more than no term at all (``four_sample_symmetric`` at
+1 deg, 1 Hz, 100 Hz: -3.2e-12 rad/s against -4.4e-14; with both, -1.8e-16, its O(alpha^2)
+drift).  The second-order velocity term replaces ``1/6 dTheta x (dTheta x dV)`` (its value
+for constant rate and force; for N = 1 the two are the same).  The third-order term is its
 constant-rate value, the third term of ``int_0^T exp([omega t x]) f dt``.  The integrals of
-the fit are exact trilinear forms of the increments (:func:`poly_tensors`).
+the fit are exact trilinear forms of the increments for the velocity
+(:func:`poly_tensors`), and polynomials in ``tau`` with vector coefficients for the rotation
+vector (:func:`rotation_vector_terms`).
 """
 
 from dataclasses import dataclass
@@ -64,7 +73,7 @@ from functools import lru_cache
 
 import numpy as np
 
-__all__ = ["AlgorithmSpec", "ALGORITHMS", "compensate", "poly_tensors"]
+__all__ = ["AlgorithmSpec", "ALGORITHMS", "compensate", "poly_tensors", "rotation_vector_terms"]
 
 
 @dataclass(frozen=True)
@@ -212,6 +221,58 @@ def poly_tensors(n):
     return p, q
 
 
+@lru_cache(maxsize=None)
+def _fit_matrix(n):
+    """``M^-1`` of :func:`poly_tensors` as floats: fit coefficients from increments."""
+    m = _inverse([[Fraction(i ** (k + 1) - (i - 1) ** (k + 1), k + 1) for k in range(n)]
+                  for i in range(1, n + 1)])
+    return np.array([[float(x) for x in row] for row in m])
+
+
+def _p_int(c):
+    """``int_0^tau`` of polynomials: coefficients (M, K, 3) -> (M, K + 1, 3)."""
+    out = np.zeros((c.shape[0], c.shape[1] + 1, 3))
+    out[:, 1:] = c / np.arange(1, c.shape[1] + 1)[None, :, None]
+    return out
+
+
+def _p_cross(a, b):
+    """Cross product of vector polynomials: (M, K, 3) x (M, L, 3) -> (M, K + L - 1, 3)."""
+    out = np.zeros((a.shape[0], a.shape[1] + b.shape[1] - 1, 3))
+    for k in range(a.shape[1]):
+        out[:, k:k + b.shape[1]] += np.cross(a[:, k:k + 1], b)
+    return out
+
+
+def rotation_vector_terms(th):
+    """
+    The third- and fourth-order terms ``gamma(N)``, ``delta(N)`` of the rotation vector over
+    each update, on the polynomial fit of degree ``N - 1`` to its increments (module doc).
+
+    Parameters
+    ----------
+    th : ndarray, shape (M, N, 3)
+        Gyro increments of M updates [rad].
+
+    Returns
+    -------
+    gamma, delta : ndarray, shape (M, 3)
+        [rad].
+    """
+    n = th.shape[1]
+    w = np.einsum("ki,mic->mkc", _fit_matrix(n), th)          # omega(tau) coefficients
+    theta = _p_int(w)
+    beta = 0.5 * _p_int(_p_cross(theta, w))
+    gamma = _p_int(0.5 * _p_cross(beta, w) + _p_cross(theta, _p_cross(theta, w)) / 12.0)
+    delta = _p_int(0.5 * _p_cross(gamma, w) + (_p_cross(theta, _p_cross(beta, w))
+                                                + _p_cross(beta, _p_cross(theta, w))) / 12.0)
+
+    def at_n(c):
+        return np.einsum("mkc,k->mc", c, float(n) ** np.arange(c.shape[1]))
+
+    return at_n(gamma), at_n(delta)
+
+
 def _cross_cross_left(p, x, y, z):
     """``sum_ijq p_ijq (x_i x y_j) x z_q`` per update; x, y, z shape (M, N, 3)."""
     xy = np.cross(x[:, :, None, :], y[:, None, :, :])
@@ -244,8 +305,9 @@ def compensate(dtheta, dv, algorithm, *, second_order_rotation=False, prev_dthet
     prev_dtheta, prev_dv : array_like, shape (3,), optional
         The increment before the first one (``one_plus_previous``); zeros when unknown.
     higher_order : bool
-        Add the third-order rotation-vector term, and the second- and third-order velocity
-        terms on the polynomial fit (module doc); implies the second-order rotation term.
+        Add the third- and fourth-order rotation-vector terms, and the second- and
+        third-order velocity terms on the polynomial fit (module doc); implies the
+        second-order rotation term.
 
     Returns
     -------
@@ -279,7 +341,8 @@ def compensate(dtheta, dv, algorithm, *, second_order_rotation=False, prev_dthet
         dv_sf += kf * (np.cross(a_th, b_v) + np.cross(a_v, b_th))
     if higher_order:
         p, q = poly_tensors(n)
-        phi += 0.25 * _cross_cross_left(p, th, th, th) + _cross_cross_right(q, th, th, th) / 12.0
+        gamma, delta = rotation_vector_terms(th)
+        phi += gamma + delta
         dv_sf += 0.5 * (_cross_cross_left(p, th, th, vv) + _cross_cross_right(q, th, th, vv))
         dv_sf -= (th_sum * th_sum).sum(axis=1)[:, None] * np.cross(th_sum, v_sum) / 24.0
     elif second_order_rotation:
