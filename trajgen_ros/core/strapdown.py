@@ -32,9 +32,9 @@ An update m spans ``N`` increments (``T = N dt``, nominal period; see *Time base
   The loop runs compiled (numba) when available, else as plain Python, from the same
   source (``kernel`` option; the two agree to rounding).
 
-- ``higher_order=True``: the next terms of the high-rate series (the third-order rotation
-  vector term, the second-order velocity term on the polynomial fit of the increments and
-  the third-order one; ``core.strapdown_algorithms``) and the two-step Adams-Moulton mean of
+- ``higher_order=True``: the next terms of the high-rate series (the third- and
+  fourth-order rotation vector terms, the second-order velocity term on the polynomial fit
+  of the increments and the third-order one; ``core.strapdown_algorithms``) and the two-step Adams-Moulton mean of
   the velocity in the Coriolis, transport-rate and position terms (``core.strapdown_kernel``,
   ``quadrature = 1``).  On smooth motion each of them removes a truncation that the
   second-order forms leave: the time variation of rate and force inside an update
