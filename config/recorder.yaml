@@ -4,7 +4,7 @@ recorder:
   ros__parameters:
     # (/tf and /tf_static are left out with a warning when tf2_msgs is not installed)
     # topics to record: a known name (these) or name:pkg/msg/Type; default: the list below
-    topics: [trajgen/metadata, /clock, imu/data_raw, imu/delta_theta, imu/delta_velocity, ground_truth/odom, ground_truth/fix, ins/odom, ins/fix, /tf, /tf_static]
+    topics: [trajgen/metadata, /clock, imu/data_raw, imu/delta_theta, imu/delta_velocity, ground_truth/odom, ground_truth/fix, ins/odom, ins/fix, gnss/fix, gnss/vel, /tf, /tf_static]
     output: ""                    # bag folder to create, must not exist; "" = trajgen_<YYYY_MM_DD-HH_MM_SS> in the working directory; default: ""
     storage: mcap                 # rosbag2 storage plugin: mcap | sqlite3 (bag format version 9); default: mcap
     stop_when_publishers_gone: true   # close the bag and exit 0 once every publisher of the topics has left (after one was seen) and end_quiet_s passed without a message; default: true

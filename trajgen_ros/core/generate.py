@@ -19,6 +19,7 @@ from typing import Iterator
 import numpy as np
 
 from .cost import DEFAULT_MAX_COST_S
+from .gnss import GnssSamples, GnssStream
 from .imu import INVERSIONS, IncrementStream
 from .samples import ImuSamples, NavStates, Origin
 from .scenario import Scenario, with_rates
@@ -51,6 +52,7 @@ class Generated:
     inversion: str
     seed: int
     error_model: object
+    gnss: GnssSamples = None  #: receiver outputs (core.gnss), None without a ``gnss:`` section
 
 
 @dataclass(frozen=True)
@@ -67,6 +69,9 @@ class Window:
         whole); window 0 also holds j = 0 (t = 0), the last window every truth sample left.
     t_end : ``k_b dt`` [s], the end of the window: its last IMU stamp, computed as the
         stamps are (``k_b / imu_rate``).
+    gnss : the receiver outputs (:class:`~.gnss.GnssSamples`) whose *stamps* (measurement
+        time + latency, IMU sample numbers) are in ``(k_a, k_b]`` (window 0 also a stamp at
+        t = 0); None without a ``gnss:`` section.
     """
 
     index: int
@@ -74,6 +79,7 @@ class Window:
     ideal_imu: ImuSamples
     truth: NavStates
     t_end: float
+    gnss: GnssSamples = None
 
 
 @dataclass(frozen=True)
@@ -85,6 +91,7 @@ class _Block:
     j_a: int              # truth samples j_a ... j_b - 1
     j_b: int
     truth: NavStates      # None for a block computed only for its carried state
+    gnss: GnssSamples = None  # receiver outputs with stamps in (k_a, k_b] (None: no receiver)
 
 
 class GenerationStream:
@@ -118,6 +125,10 @@ class GenerationStream:
         the midpoint values differ from the mean increments by ``O(dt^2)``, and M below
         ``n_imu`` adds the error of an M-point rule for the run mean).
     block_samples : IMU samples per computation block (:data:`BLOCK_SAMPLES`).
+    gnss : core.gnss.GnssConfig or None
+        The scenario's GNSS receiver; its outputs come with the windows
+        (``Window.gnss``), computed block by block with the truth, the receiver's random
+        stream and Gauss-Markov state carried (:class:`~.gnss.GnssStream`).
     """
 
     def __init__(self, scenario, trajectory, *, inversion, ideal, seed, error_model,
@@ -140,6 +151,10 @@ class GenerationStream:
         self.n_truth = trajectory.sample_count(scenario.truth_rate_hz) + 1
         self._ratio = int(round(scenario.imu_rate_hz / scenario.truth_rate_hz))
         self._with_errors = not (self.ideal or error_model.is_ideal)
+        #: core.gnss.GnssConfig of the run's receiver, or None (checked against the IMU rate)
+        self.gnss = scenario.gnss
+        if self.gnss is not None:
+            self._gnss_stream()
         if self._with_errors:
             self.gyro_var, self.accel_var = self._output_variance()
         else:
@@ -163,6 +178,10 @@ class GenerationStream:
         return m.output_variance_from_rates(rate, force, dt=self.dt,
                                             duration=self.n_imu * self.dt)
 
+    def _gnss_stream(self):
+        """The receiver of the run (:class:`~.gnss.GnssStream`), from its start."""
+        return GnssStream(self.gnss, self.trajectory, self.imu_rate_hz, self.n_imu, self.seed)
+
     def _truth_range(self, k_a, k_b):
         """Truth samples ``j_a ... j_b - 1`` of the samples ``(k_a, k_b]``."""
         j_a = 0 if k_a == 0 else k_a // self._ratio + 1
@@ -180,6 +199,7 @@ class GenerationStream:
         errors = None
         if self._with_errors:
             errors = self.error_model.stream(dt=self.dt, rng=np.random.default_rng(self.seed))
+        receiver = None if self.gnss is None else self._gnss_stream()
         n_blocks = -(-self.n_imu // b_len)
         for b in range(state_from, n_blocks):
             k_a, k_b = b * b_len, min((b + 1) * b_len, self.n_imu)
@@ -190,11 +210,12 @@ class GenerationStream:
             if b >= first:
                 t = np.arange(j_a, j_b) / self.truth_rate_hz
                 truth = self.trajectory.states(t)
-            yield _Block(k_a, k_b, ideal, out, j_a, j_b, truth)
+            gnss = None if receiver is None else receiver.block(k_a, k_b, truth=b >= first)
+            yield _Block(k_a, k_b, ideal, out, j_a, j_b, truth, gnss)
 
     def _carries_state(self):
         inc = IncrementStream(self.trajectory, self.imu_rate_hz, self.inversion)
-        if inc.carries_state:
+        if inc.carries_state or (self.gnss is not None and self.gnss.has_noise):
             return True
         if not self._with_errors:
             return False
@@ -245,7 +266,8 @@ class GenerationStream:
             First window to yield (a player resuming).  The windows before it are not
             yielded; their increments are still computed when a later block depends on them
             (the ``one_plus_previous`` recursion, or a sensor error with a state or a random
-            stream: white noise, Gauss-Markov, random walk, quantization), their truth never.
+            stream: white noise, Gauss-Markov, random walk, quantization, or a noisy GNSS
+            receiver), their truth never.
 
         Yields
         ------
@@ -303,8 +325,13 @@ class GenerationStream:
             if hi > lo:
                 pieces.append(_slice_nav(p.truth, slice(lo - p.j_a, hi - p.j_a)))
         truth = pieces[0] if len(pieces) == 1 else _concat_nav(pieces)
+        gnss = None
+        if self.gnss is not None:
+            lo = k_a if k_a else -1          # window 0 also holds a stamp at t = 0
+            gnss = GnssSamples.concat([p.gnss.select((p.gnss.k > lo) & (p.gnss.k <= k_b))
+                                       for p in pending], pending[0].gnss)
         return Window(index=index, imu=imu, ideal_imu=ideal, truth=truth,
-                      t_end=k_b / self.imu_rate_hz)
+                      t_end=k_b / self.imu_rate_hz, gnss=gnss)
 
 
 def _slice_nav(nav, sl):
@@ -428,6 +455,9 @@ def collect(stream, window_s=None):
     else:
         imu = ideal
     truth = _concat_nav([w.truth for w in wins])
+    gnss = None
+    if stream.gnss is not None:
+        gnss = GnssSamples.concat([w.gnss for w in wins], wins[0].gnss)
     return Generated(scenario=stream.scenario, trajectory=stream.trajectory, truth=truth,
                      imu=imu, ideal_imu=ideal, origin=stream.origin, inversion=stream.inversion,
-                     seed=stream.seed, error_model=stream.error_model)
+                     seed=stream.seed, error_model=stream.error_model, gnss=gnss)

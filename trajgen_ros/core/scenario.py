@@ -25,6 +25,7 @@ from pathlib import Path
 import numpy as np
 
 from .fields import DEG, Fields, to_float
+from .gnss import parse_gnss
 from .segments import parse_segment
 from .segments.base import JOINS
 from .segments.common import PLAUSIBLE
@@ -61,6 +62,7 @@ class Scenario:
     notes: str = ""
     source: str = ""
     joins: str = "instant"   #: "instant" (rate steps, the paper) | "smooth" (blended)
+    gnss: object = None      #: core.gnss.GnssConfig, or None: no GNSS receiver
 
     @property
     def known_duration(self):
@@ -110,6 +112,7 @@ def parse_scenario(data, *, name="scenario", source=""):
     earth_rate = f.boolean("earth_rate", True)
     axes = f.choice("body_axes", ("flu", "rfu"), "flu")
     errs = f.raw("imu_errors", None)
+    gnss = parse_gnss(f.raw("gnss", None), field="gnss", imu_rate_hz=imu_rate)
     joins = f.choice("joins", JOINS, "instant")
     segs_raw = f.raw("segments")
     if not isinstance(segs_raw, list) or not segs_raw:
@@ -122,7 +125,8 @@ def parse_scenario(data, *, name="scenario", source=""):
     sc = Scenario(name=nm, lat0=lat0, lon0=lon0, h0=h0, euler0=(psi0, th0, ga0), v0_n=v0,
                   imu_rate_hz=imu_rate, truth_rate_hz=truth_rate, gravity_model=grav,
                   earth_rate=earth_rate, body_axes=axes, segments=segs, imu_errors=errs,
-                  description=desc, notes=notes, source=source, joins=joins)
+                  description=desc, notes=notes, source=source, joins=joins,
+                  gnss=gnss)
     # durations of turn / pitch segments depend on the state; Trajectory checks the total.
     return sc
 

@@ -17,12 +17,14 @@ from trajgen_ros.core.stream import StampPairer, imu_period_ns, order_notes, unp
 from trajgen_ros.core.validation import InputError
 from trajgen_ros.io.cdr import CdrLayoutError, Layout
 from trajgen_ros.io.layouts import (_LAYOUTS, CLOCK, IMU, METADATA_FORMAT, NAVSATFIX,
-                                    ODOMETRY, TOPIC_CLOCK, TOPIC_DTHETA, TOPIC_DV, TOPIC_IMU,
+                                    ODOMETRY, TOPIC_CLOCK, TOPIC_DTHETA, TOPIC_DV,
+                                    TOPIC_GNSS_FIX, TOPIC_GNSS_VEL, TOPIC_IMU,
                                     TOPIC_METADATA, TOPIC_TRUTH_FIX, TOPIC_TRUTH_ODOM,
-                                    VECTOR3STAMPED, _join_stamp)
+                                    TWIST_WITH_COVARIANCE_STAMPED, VECTOR3STAMPED, _join_stamp)
 
 __all__ = ["decode_stream", "pair_by_stamp", "canonical_cdr", "decode_string", "decode_metadata", "metadata_origin",
-           "decode_odometry", "decode_navsatfix", "decode_imu", "decode_vector3stamped",
+           "decode_odometry", "decode_navsatfix", "decode_gnss_fix", "decode_gnss_vel",
+           "decode_imu", "decode_vector3stamped",
            "decode_clock", "nav_states", "imu_samples"]
 
 
@@ -191,6 +193,37 @@ def decode_navsatfix(blobs, *, topic=TOPIC_TRUTH_FIX, first=0):
     out["frame_id"] = strings[0]
     _check_values(out, topic, ["latitude", "longitude", "altitude"],
                   {"latitude": (-90.0, 90.0), "longitude": (-180.0, 180.0)}, first)
+    return out
+
+
+def decode_gnss_fix(blobs, *, topic=TOPIC_GNSS_FIX, first=0):
+    """
+    Raw fields of a GNSS receiver's sensor_msgs/NavSatFix messages, as
+    :func:`decode_navsatfix` plus ``service``; latitude, longitude and altitude may be NaN
+    where ``status`` is ``STATUS_NO_FIX`` (-1), and must be finite everywhere else.
+    """
+    out, strings = _gather(NAVSATFIX, blobs, topic, ["latitude", "longitude", "altitude",
+                                                     "position_covariance",
+                                                     "position_covariance_type", "status",
+                                                     "service"], first)
+    out["frame_id"] = strings[0]
+    fixed = out["status"] != -1
+    _check_values({f: np.where(fixed, out[f], 0.0) for f in ("latitude", "longitude",
+                                                              "altitude")}, topic,
+                  ["latitude", "longitude", "altitude"],
+                  {"latitude": (-90.0, 90.0), "longitude": (-180.0, 180.0)}, first)
+    return out
+
+
+def decode_gnss_vel(blobs, *, topic=TOPIC_GNSS_VEL, first=0):
+    """
+    Raw fields of geometry_msgs/TwistWithCovarianceStamped messages: ``stamp``, ``linear``,
+    ``angular`` (N, 3), ``covariance`` (N, 36), ``frame_id``.
+    """
+    out, strings = _gather(TWIST_WITH_COVARIANCE_STAMPED, blobs, topic,
+                           ["linear", "angular", "covariance"], first)
+    out["frame_id"] = strings[0]
+    _check_values(out, topic, ["linear", "angular"], None, first)
     return out
 
 

@@ -17,8 +17,9 @@ from trajgen_ros.core.validation import InputError
 from trajgen_ros.io.cdr import Layout
 
 __all__ = ["TOPIC_TRUTH_ODOM", "TOPIC_TRUTH_FIX", "TOPIC_INS_ODOM", "TOPIC_INS_FIX", "TOPIC_IMU",
-           "TOPIC_DTHETA", "TOPIC_DV", "TOPIC_CLOCK", "TOPIC_METADATA", "ODOMETRY", "NAVSATFIX",
-           "IMU", "VECTOR3STAMPED", "CLOCK", "STRING", "MSGTYPES", "METADATA_FORMAT", "Frames",
+           "TOPIC_DTHETA", "TOPIC_DV", "TOPIC_CLOCK", "TOPIC_METADATA", "TOPIC_GNSS_FIX",
+           "TOPIC_GNSS_VEL", "ODOMETRY", "NAVSATFIX", "IMU", "VECTOR3STAMPED",
+           "TWIST_WITH_COVARIANCE_STAMPED", "CLOCK", "STRING", "MSGTYPES", "METADATA_FORMAT", "Frames",
            "EncodedTopic", "start_time_ns", "stamps_ns"]
 
 TOPIC_TRUTH_ODOM = "/ground_truth/odom"
@@ -30,6 +31,8 @@ TOPIC_DTHETA = "/imu/delta_theta"
 TOPIC_DV = "/imu/delta_velocity"
 TOPIC_CLOCK = "/clock"
 TOPIC_METADATA = "/trajgen/metadata"
+TOPIC_GNSS_FIX = "/gnss/fix"
+TOPIC_GNSS_VEL = "/gnss/vel"
 
 ODOMETRY = "nav_msgs/msg/Odometry"
 NAVSATFIX = "sensor_msgs/msg/NavSatFix"
@@ -37,6 +40,7 @@ IMU = "sensor_msgs/msg/Imu"
 VECTOR3STAMPED = "geometry_msgs/msg/Vector3Stamped"
 CLOCK = "rosgraph_msgs/msg/Clock"
 STRING = "std_msgs/msg/String"
+TWIST_WITH_COVARIANCE_STAMPED = "geometry_msgs/msg/TwistWithCovarianceStamped"
 
 #: Message type of every topic this package writes.
 MSGTYPES = {
@@ -44,6 +48,7 @@ MSGTYPES = {
     TOPIC_INS_ODOM: ODOMETRY, TOPIC_INS_FIX: NAVSATFIX,
     TOPIC_IMU: IMU, TOPIC_DTHETA: VECTOR3STAMPED, TOPIC_DV: VECTOR3STAMPED,
     TOPIC_CLOCK: CLOCK, TOPIC_METADATA: STRING,
+    TOPIC_GNSS_FIX: NAVSATFIX, TOPIC_GNSS_VEL: TWIST_WITH_COVARIANCE_STAMPED,
 }
 
 #: ``format`` tag of the metadata JSON.
@@ -51,6 +56,7 @@ METADATA_FORMAT = "trajgen_ros/metadata/1"
 
 # sensor_msgs/NavSatStatus and NavSatFix constants.
 _STATUS_FIX = 0
+_STATUS_NO_FIX = -1
 _SERVICE_GPS = 1
 _COV_UNKNOWN = 0
 _COV_DIAGONAL_KNOWN = 2
@@ -70,9 +76,10 @@ class Frames:
     map: str = "map"
     base: str = "base_link"
     imu: str = "imu_link"
+    gnss: str = "gnss_link"   #: the GNSS antenna (``gnss/fix``, ``gnss/vel``)
 
     def __post_init__(self):
-        for name in ("map", "base", "imu"):
+        for name in ("map", "base", "imu", "gnss"):
             value = getattr(self, name)
             if not isinstance(value, str) or not value or "\x00" in value:
                 raise InputError(f"frames.{name}", "must be a non-empty string", value)
@@ -194,6 +201,14 @@ def _vector3stamped_layout(layout, frame_id=None):
     return layout
 
 
+def _twist_with_covariance_stamped_layout(layout, frame_id=None):
+    layout.header(frame_id)
+    layout.field("linear", "f8", 3)            # twist.twist.linear
+    layout.field("angular", "f8", 3)           # twist.twist.angular
+    layout.field("covariance", "f8", 36)       # (linear x, y, z, angular x, y, z), row major
+    return layout
+
+
 def _clock_layout(layout):
     layout.field("sec", "i4")
     layout.field("nanosec", "u4")
@@ -201,7 +216,8 @@ def _clock_layout(layout):
 
 
 _LAYOUTS = {ODOMETRY: _odometry_layout, NAVSATFIX: _navsatfix_layout, IMU: _imu_layout,
-            VECTOR3STAMPED: _vector3stamped_layout, CLOCK: _clock_layout}
+            VECTOR3STAMPED: _vector3stamped_layout, CLOCK: _clock_layout,
+            TWIST_WITH_COVARIANCE_STAMPED: _twist_with_covariance_stamped_layout}
 
 
 @lru_cache(maxsize=64)

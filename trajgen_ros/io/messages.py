@@ -30,6 +30,23 @@ Messages (topic names are absolute, as a live recorder stores them)
     (REP-145: no orientation estimate), rate / acceleration covariances ``diag(gyro_var)``, ``diag(accel_var)``.
 ``/imu/delta_theta``, ``/imu/delta_velocity`` (geometry_msgs/Vector3Stamped)
     ``frame_id = frames.imu``; the increments [rad], [m/s] themselves, same stamps.
+``/gnss/fix`` (sensor_msgs/NavSatFix), only with a scenario ``gnss:`` section
+    The receiver's fix of its antenna (``core.gnss``): ``frame_id = frames.gnss`` (the
+    antenna frame, as sensor_msgs documents: navsat_transform looks up ``base_link ->
+    frame_id`` to remove the lever arm), stamp = measurement time + latency (the receiver's
+    output time), ``status`` per the scenario's status windows (0 fix, 1 SBAS, 2 GBAS) and
+    ``service`` from its ``service`` list; ``position_covariance = diag(east, north, up)``
+    variances of the model (white + Gauss-Markov stationary), type
+    ``COVARIANCE_TYPE_DIAGONAL_KNOWN`` (2).  In an outage: ``status = STATUS_NO_FIX`` (-1),
+    latitude, longitude and altitude NaN, covariance zero, type ``COVARIANCE_TYPE_UNKNOWN`` (0)
+    -- what navsat_transform checks before it uses a fix.
+``/gnss/vel`` (geometry_msgs/TwistWithCovarianceStamped), with ``/gnss/fix``
+    ``frame_id = frames.gnss``, same stamps as the fixes that have a position (none in an
+    outage).  ``twist.linear`` = the antenna's velocity in **ENU axes** at the antenna (the
+    convention of receiver drivers such as ublox_gps' ``fix_velocity``, not the axes of the
+    frame named), ``twist.angular`` zero; covariance ``diag(vE, vN, vU, -1, -1, -1)``: the
+    velocity variances of the model and -1 for the angular part, which a receiver does not
+    measure.
 ``/clock`` (rosgraph_msgs/Clock)
     simulation time.
 ``/trajgen/metadata`` (std_msgs/String)
@@ -57,7 +74,7 @@ from trajgen_ros.io.cdr import Layout, to_bytes_list
 from trajgen_ros.io.decode import *  # noqa: F401,F403 (the decoders, re-exported)
 from trajgen_ros.io.layouts import *  # noqa: F401,F403 (names, frames, stamps, re-exported)
 from trajgen_ros.io.layouts import (_COV_DIAGONAL_KNOWN, _COV_UNKNOWN, _SERVICE_GPS,
-                                    _STATUS_FIX, _layout, _split_stamp)
+                                    _STATUS_FIX, _STATUS_NO_FIX, _layout, _split_stamp)
 
 
 def _diag_cov(var, n, dim, name):
@@ -227,6 +244,55 @@ def encode_imu(imu, *, start_time=0.0, frames=Frames()):
     return out
 
 
+def encode_gnss(gnss, *, start_time=0.0, frames=Frames()):
+    """
+    ``[gnss/fix, gnss/vel]`` of receiver outputs (module docstring).
+
+    Parameters
+    ----------
+    gnss : core.gnss.GnssSamples
+        N measurements: stamps ``t`` [s], ``status``, geodetic ``lat``, ``lon`` [rad], ``h``
+        [m] and ENU ``v_n`` [m/s] (NaN where no fix), ``position_var``, ``velocity_var``
+        (3,) ENU variances, ``service``.
+    start_time : float
+        ROS time [s] of t = 0.
+    frames : Frames
+        ``frames.gnss`` is the header frame of both topics.
+
+    Returns
+    -------
+    list of EncodedTopic
+    """
+    n = len(gnss)
+    ns = stamps_ns(gnss.t, start_time)
+    status = np.asarray(gnss.status, dtype=np.int8)
+    valid = status != _STATUS_NO_FIX
+    rec = _layout(NAVSATFIX, frames.gnss).empty(n)
+    _split_stamp(rec, ns)
+    rec["status"] = status
+    rec["service"] = int(gnss.service)
+    rec["latitude"] = np.degrees(np.asarray(gnss.lat, dtype=float))
+    lon = np.degrees(np.asarray(gnss.lon, dtype=float))
+    rec["longitude"] = np.where((lon >= -180.0) & (lon < 180.0) | np.isnan(lon), lon,
+                                (lon + 180.0) % 360.0 - 180.0)
+    rec["altitude"] = np.asarray(gnss.h, dtype=float)
+    cov = _diag_cov(gnss.position_var, 1, 3, "position_var")
+    rec["position_covariance"] = np.where(valid[:, None], cov, 0.0)
+    rec["position_covariance_type"] = np.where(valid, _COV_DIAGONAL_KNOWN, _COV_UNKNOWN)
+    fix = EncodedTopic(TOPIC_GNSS_FIX, NAVSATFIX, ns, to_bytes_list(rec))
+    m = int(np.count_nonzero(valid))
+    rec = _layout(TWIST_WITH_COVARIANCE_STAMPED, frames.gnss).empty(m)
+    _split_stamp(rec, ns[valid])
+    rec["linear"] = np.asarray(gnss.v_n, dtype=float)[valid]
+    cov = np.zeros((1, 36))
+    cov[0, [0, 7, 14]] = np.asarray(gnss.velocity_var, dtype=float)
+    cov[0, [21, 28, 35]] = -1.0                  # angular rate: not measured
+    rec["covariance"] = cov
+    vel = EncodedTopic(TOPIC_GNSS_VEL, TWIST_WITH_COVARIANCE_STAMPED, ns[valid],
+                       to_bytes_list(rec))
+    return [fix, vel]
+
+
 def encode_clock(t, *, start_time=0.0):
     """rosgraph_msgs/Clock messages at simulation times ``t`` [s]."""
     ns = stamps_ns(t, start_time)
@@ -286,21 +352,25 @@ def encode_metadata(origin, *, start_time=0.0, imu_dt=None, frames=Frames(), sce
 
 def _generated_metadata(scenario, origin, trajectory, *, imu_dt, seed, inversion, error_model,
                         start_time, frames):
-    """The ``/trajgen/metadata`` topic of a generation run (one message)."""
+    """The ``/trajgen/metadata`` topic of a generation run (one message); with a GNSS
+    receiver its ``extra`` also holds ``gnss`` (the configuration, SI, and its frame)."""
+    extra = {"gravity_model": scenario.gravity_model, "earth_rate": bool(scenario.earth_rate),
+             "imu_rate_hz": scenario.imu_rate_hz, "truth_rate_hz": scenario.truth_rate_hz,
+             "ideal": bool(error_model.is_ideal),
+             "segments": trajectory.segment_spans()}
+    if getattr(scenario, "gnss", None) is not None:
+        extra["gnss"] = dict(scenario.gnss.as_dict(), frame=frames.gnss)
     return encode_metadata(
         origin, start_time=start_time, imu_dt=imu_dt, frames=frames, scenario=scenario.name,
-        seed=seed, inversion=inversion,
-        extra={"gravity_model": scenario.gravity_model, "earth_rate": bool(scenario.earth_rate),
-               "imu_rate_hz": scenario.imu_rate_hz, "truth_rate_hz": scenario.truth_rate_hz,
-               "ideal": bool(error_model.is_ideal),
-               "segments": trajectory.segment_spans()})
+        seed=seed, inversion=inversion, extra=extra)
 
 
 def encode_generated(gen, *, start_time=0.0, frames=Frames()):
     """
     Every topic of a generation run (``core.generate.Generated``), encoded: the metadata (its
     ``extra`` with ``segments``: each segment's index, name, type and span,
-    ``core.trajectory.Trajectory.segment_spans``), the truth and the IMU topics.  The one
+    ``core.trajectory.Trajectory.segment_spans``), the truth and the IMU topics, and the
+    GNSS topics (:func:`encode_gnss`) when the scenario has a receiver.  The one
     definition that ``trajgen generate`` and the generator node share, so that offline and
     live messages are the same bytes; :func:`encode_window` is the same for one window of a
     stream.
@@ -309,14 +379,17 @@ def encode_generated(gen, *, start_time=0.0, frames=Frames()):
                                seed=gen.seed, inversion=gen.inversion,
                                error_model=gen.error_model, start_time=start_time,
                                frames=frames)
+    gnss = [] if gen.gnss is None else encode_gnss(gen.gnss, start_time=start_time,
+                                                   frames=frames)
     return ([meta] + encode_truth(gen.truth, gen.origin, start_time=start_time, frames=frames)
-            + encode_imu(gen.imu, start_time=start_time, frames=frames))
+            + encode_imu(gen.imu, start_time=start_time, frames=frames) + gnss)
 
 
 def encode_window(stream, window, *, start_time=0.0, frames=Frames()):
     """
     The topics of one window of a generation stream (``core.generate.GenerationStream``):
-    the same list as :func:`encode_generated` -- metadata, truth, IMU -- with the metadata
+    the same list as :func:`encode_generated` -- metadata, truth, IMU, and ``gnss/fix``,
+    ``gnss/vel`` when the scenario has a receiver -- with the metadata
     message in window 0 only (an empty metadata topic in the others, so that every window
     lists the same topics in the same order).
 
@@ -346,9 +419,11 @@ def encode_window(stream, window, *, start_time=0.0, frames=Frames()):
                                    frames=frames)
     else:
         meta = EncodedTopic(TOPIC_METADATA, STRING, np.zeros(0, dtype=np.int64), [])
+    gnss = [] if window.gnss is None else encode_gnss(window.gnss, start_time=start_time,
+                                                      frames=frames)
     return ([meta] + encode_truth(window.truth, stream.origin, start_time=start_time,
                                   frames=frames)
-            + encode_imu(window.imu, start_time=start_time, frames=frames))
+            + encode_imu(window.imu, start_time=start_time, frames=frames) + gnss)
 
 
 def encode_windows(stream, windows=None, *, start_time=0.0, frames=Frames()):

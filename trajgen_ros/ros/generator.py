@@ -29,7 +29,8 @@ consumer, at every time scale.
 Topics and QoS
 --------------
 ``imu/data_raw``, ``imu/delta_theta``, ``imu/delta_velocity``, ``ground_truth/odom``,
-``ground_truth/fix`` (reliable, volatile, keep-all -- or keep-last ``qos_depth`` -- so
+``ground_truth/fix`` (and ``gnss/fix``, ``gnss/vel`` when the scenario has a ``gnss:``
+receiver; ``/tf_static`` then also holds ``base_link -> gnss_link``, the lever arm) (reliable, volatile, keep-all -- or keep-last ``qos_depth`` -- so
 reliable and best-effort subscribers such as imu_filter_madgwick's sensor-data QoS both
 connect; with keep-all, a reliable subscriber that falls behind slows the stream rather than
 losing messages, and one that acknowledges nothing for 10 s has messages dropped, counted and
@@ -117,6 +118,8 @@ PARAMS = (
     Param("base_frame", "base_link", "Body frame (FLU), child frame of the odometry",
           allow_empty=False),
     Param("imu_frame", "imu_link", "Frame of the IMU messages", allow_empty=False),
+    Param("gnss_frame", "gnss_link", "Frame of gnss/fix and gnss/vel (the antenna; only "
+          "with a scenario gnss section)", allow_empty=False),
     Param("qos_depth", 0, "History of the stream publishers: 0 keeps all (a reliable "
           "subscriber that falls behind slows the stream, nothing is lost); N keeps the last N "
           "(it then loses the oldest instead; time_scale 0 always keeps all)",
@@ -209,6 +212,8 @@ class ScenarioSource:
         self.pass_period_s = math.ceil(stream.duration + stream.dt)
         names = [m.TOPIC_METADATA, m.TOPIC_TRUTH_ODOM, m.TOPIC_TRUTH_FIX, m.TOPIC_IMU,
                  m.TOPIC_DTHETA, m.TOPIC_DV]
+        if stream.gnss is not None:        # the receiver's topics (io.messages.encode_gnss)
+            names += [m.TOPIC_GNSS_FIX, m.TOPIC_GNSS_VEL]
         self.topics = [Topic(ros_name(t), m.MSGTYPES[t],
                              latched_qos() if t == m.TOPIC_METADATA else data_qos,
                              data=t != m.TOPIC_METADATA) for t in names]
@@ -247,7 +252,8 @@ class GeneratorNode(TrajgenNode):
         self.created = time.monotonic()             # discovery runs from here, in DDS threads
         from trajgen_ros.config import load_scenario
         p = self.p
-        self.frames = m.Frames(map=p["map_frame"], base=p["base_frame"], imu=p["imu_frame"])
+        self.frames = m.Frames(map=p["map_frame"], base=p["base_frame"], imu=p["imu_frame"],
+                               gnss=p["gnss_frame"])
         scenario = load_scenario(p["scenario"])
         error_model = None
         if p["imu_errors"] and not p["ideal"]:
@@ -304,7 +310,8 @@ class GeneratorNode(TrajgenNode):
         return True
 
     def _publish_tf_static(self):
-        """The latched ``/tf_static`` base_link -> imu_link (identity)."""
+        """The latched ``/tf_static`` base_link -> imu_link (identity) and, with a GNSS
+        receiver, base_link -> gnss_link (the antenna lever arm, no rotation)."""
         from builtin_interfaces.msg import Time
         from geometry_msgs.msg import TransformStamped
         from tf2_msgs.msg import TFMessage
@@ -315,7 +322,16 @@ class GeneratorNode(TrajgenNode):
         st.header.frame_id = self.frames.base
         st.child_frame_id = self.frames.imu
         st.transform.rotation.w = 1.0
-        self.tf_static_pub.publish(TFMessage(transforms=[st]))
+        transforms = [st]
+        if self.stream.gnss is not None:
+            gt = TransformStamped()
+            gt.header = st.header
+            gt.child_frame_id = self.frames.gnss
+            (gt.transform.translation.x, gt.transform.translation.y,
+             gt.transform.translation.z) = (float(x) for x in self.stream.gnss.lever_arm_b)
+            gt.transform.rotation.w = 1.0
+            transforms.append(gt)
+        self.tf_static_pub.publish(TFMessage(transforms=transforms))
 
     # ----------------------------------------------------------------- the end
 

@@ -60,6 +60,8 @@ KNOWN_TOPICS = {
     "ground_truth/fix": "sensor_msgs/msg/NavSatFix",
     "ins/odom": "nav_msgs/msg/Odometry",
     "ins/fix": "sensor_msgs/msg/NavSatFix",
+    "gnss/fix": "sensor_msgs/msg/NavSatFix",
+    "gnss/vel": "geometry_msgs/msg/TwistWithCovarianceStamped",
     "/tf": "tf2_msgs/msg/TFMessage",
     "/tf_static": "tf2_msgs/msg/TFMessage",
 }
