@@ -468,3 +468,72 @@ def test_ins_and_compare_take_a_bag_with_gnss_topics(tmp_path, capsys):
     assert res
     topics = read_raw(ins)
     assert {m.TOPIC_GNSS_FIX, m.TOPIC_GNSS_VEL} <= set(topics)     # carried through
+
+
+# --------------------------------------------------------------------------- README
+
+def _readme_block(marker, lang="yaml"):
+    import re
+    from conftest import REPO
+    text = (REPO / "README.md").read_text(encoding="utf-8")
+    block = re.search(rf"<!-- {marker} -->\s*```{lang}\n(.*?)```", text, re.S)
+    assert block, marker
+    return block.group(1), text
+
+
+def test_readme_gnss_example_is_a_valid_section():
+    block, _ = _readme_block("gnss-example")
+    data = yaml.safe_load(block)
+    cfg = parse_gnss(data["gnss"], imu_rate_hz=100.0)
+    assert cfg.rate_hz == 10 and cfg.latency_s == 0.05
+    np.testing.assert_array_equal(cfg.position_var, [0.3 ** 2 + 1.0 ** 2] * 2 + [0.6 ** 2 + 4.0])
+    assert cfg.outages == ((60.0, 90.0),) and cfg.status_windows == ((0.0, 30.0, 1),)
+    assert cfg.service == 1 | 8
+    # and it runs: the default scenario with it has the GNSS topics
+    from trajgen_ros.config import load_scenario
+    from dataclasses import replace
+    sc = replace(load_scenario("default"), gnss=cfg)
+    first = next(open_stream(sc).windows(1.0)).gnss
+    np.testing.assert_allclose(first.t, np.arange(10) / 10 + 0.05)     # stamps 0.05 ... 0.95 s
+
+
+def test_readme_robot_localization_setup_uses_this_package_s_names():
+    """The robot_localization YAML parses, names the topics and frames this package publishes,
+    and its datum and gravity are the default scenario's."""
+    import math
+    import shlex
+    import re
+    from trajgen_ros.config import load_scenario
+    from trajgen_ros.ros.generator import PARAMS
+    block, text = _readme_block("robot-localization")
+    conf = yaml.safe_load(block)
+    ekf = conf["ekf_filter_node"]["ros__parameters"]
+    nav = conf["navsat_transform_node"]["ros__parameters"]
+    assert ekf["imu0"] == m.TOPIC_IMU.lstrip("/")
+    assert ekf["imu0_config"][9:15] == [True] * 6 and not any(ekf["imu0_config"][:9])
+    assert ekf["odom0"] == "odometry/gps" and ekf["odom0_config"][:3] == [True] * 3
+    assert ekf["base_link_frame"] == m.Frames().base
+    assert nav["wait_for_datum"] and not nav["use_odometry_yaw"]
+    sc = load_scenario("default")
+    lat, lon, yaw = nav["datum"]
+    assert (lat, lon) == (round(math.degrees(sc.lat0), 6), round(math.degrees(sc.lon0), 6))
+    assert yaw == math.pi / 2 + sc.euler0[0]             # ENU yaw: 90 deg + yaw from north
+    g = float(earth.gravity_magnitude(sc.lat0, sc.h0))
+    assert abs(ekf["gravitational_acceleration"] - g) < 5e-6
+    # the commands: the generator's parameters exist, navsat's gps/fix is remapped to gnss/fix,
+    # the static antenna transform is the gnss example's lever arm
+    cmds = re.search(r"### GNSS \+ IMU in robot_localization.*?```bash\n(.*?)```", text,
+                     re.S).group(1)
+    lines = [shlex.split(ln) for ln in cmds.splitlines() if ln.strip()]
+    gen = next(ln for ln in lines if ln[2:4] == ["trajgen_ros", "generator"])
+    names = {p.name for p in PARAMS}
+    for i, tok in enumerate(gen):
+        if tok == "-p":
+            assert gen[i + 1].split(":=")[0] in names, gen[i + 1]
+    navsat = next(ln for ln in lines if "navsat_transform_node" in ln)
+    assert f"gps/fix:={m.TOPIC_GNSS_FIX.lstrip('/')}" in navsat
+    static = next(ln for ln in lines if "static_transform_publisher" in ln)
+    arm = [float(static[static.index(k) + 1]) for k in ("--x", "--y", "--z")]
+    example = yaml.safe_load(_readme_block("gnss-example")[0])["gnss"]
+    assert arm == example["antenna_lever_arm_m"]
+    assert static[static.index("--child-frame-id") + 1] == m.Frames().gnss
