@@ -537,3 +537,15 @@ def test_readme_robot_localization_setup_uses_this_package_s_names():
     example = yaml.safe_load(_readme_block("gnss-example")[0])["gnss"]
     assert arm == example["antenna_lever_arm_m"]
     assert static[static.index("--child-frame-id") + 1] == m.Frames().gnss
+
+
+def test_start_index_without_noise_computes_only_the_later_measurements():
+    quiet = dict(NOISY, position_sigma_h_m=0, position_sigma_v_m=0, position_gm_sigma_h_m=0,
+                 position_gm_sigma_v_m=0, velocity_sigma_h_mps=0, velocity_sigma_v_mps=0)
+    sc = parse_scenario(scenario(quiet, imu_errors="ideal"), name="gnss_test")
+    stream = open_stream(sc, seed=0, block_samples=300)
+    full = list(stream.windows(2.0))
+    later = list(stream.windows(2.0, start_index=5))
+    for a, b in zip(full[5:], later):
+        for f in ("t", "lat", "lon", "h", "v_n", "status"):
+            np.testing.assert_array_equal(getattr(a.gnss, f), getattr(b.gnss, f))

@@ -420,12 +420,14 @@ class GnssStream:
     def block(self, k_a, k_b, *, truth=True):
         """
         The measurements whose stamps are IMU samples in ``(k_a, k_b]`` (``k_a = 0``: from
-        sample 0, t = 0, on); blocks must be asked for in order, without gaps.
+        sample 0, t = 0, on); blocks are asked for in order.
 
         Parameters
         ----------
         k_a, k_b : int
-            IMU sample numbers.
+            IMU sample numbers.  Without noise a block may be the first one asked for (a
+            player skipping to a later window); with noise the blocks before it must have been
+            asked for (``truth=False`` is enough).
         truth : bool
             False: only advance the random stream and the Gauss-Markov state (a player
             skipping to a later window); returns None.
@@ -435,6 +437,8 @@ class GnssStream:
         GnssSamples or None
         """
         m_a, m_b = self._next, self._count_through(k_b)
+        if not self.carries_state:       # nothing drawn depends on it: start at this block
+            m_a = max(m_a, 0 if k_a == 0 else self._count_through(k_a))
         m_b = max(m_a, m_b)
         self._next = m_b
         n = m_b - m_a
