@@ -58,11 +58,11 @@ class Scenario:
     body_axes: str
     segments: tuple          #: of core.segments.Segment, one typed dataclass per segment
     imu_errors: object = None      #: raw config, parsed by core.errors
+    gnss: object = None            #: core.gnss.GnssConfig, or None: no GNSS receiver
     description: str = ""
     notes: str = ""
     source: str = ""
     joins: str = "instant"   #: "instant" (rate steps, the paper) | "smooth" (blended)
-    gnss: object = None      #: core.gnss.GnssConfig, or None: no GNSS receiver
 
     @property
     def known_duration(self):
@@ -122,11 +122,10 @@ def parse_scenario(data, *, name="scenario", source=""):
     segs = tuple(parse_segment(s, i, body_axes=axes, joins=joins)
                  for i, s in enumerate(segs_raw))
     f.finish()
-    sc = Scenario(name=nm, lat0=lat0, lon0=lon0, h0=h0, euler0=(psi0, th0, ga0), v0_n=v0,
+    sc = Scenario(name=nm, gnss=gnss, lat0=lat0, lon0=lon0, h0=h0, euler0=(psi0, th0, ga0), v0_n=v0,
                   imu_rate_hz=imu_rate, truth_rate_hz=truth_rate, gravity_model=grav,
                   earth_rate=earth_rate, body_axes=axes, segments=segs, imu_errors=errs,
-                  description=desc, notes=notes, source=source, joins=joins,
-                  gnss=gnss)
+                  description=desc, notes=notes, source=source, joins=joins)
     # durations of turn / pitch segments depend on the state; Trajectory checks the total.
     return sc
 
