@@ -549,3 +549,16 @@ def test_start_index_without_noise_computes_only_the_later_measurements():
     for a, b in zip(full[5:], later):
         for f in ("t", "lat", "lon", "h", "v_n", "status"):
             np.testing.assert_array_equal(getattr(a.gnss, f), getattr(b.gnss, f))
+
+
+def test_a_no_fix_status_window_is_an_outage():
+    g = {"rate_hz": 5, "position_sigma_h_m": 1.0,
+         "status": [{"start_s": 1.0, "end_s": 2.0, "status": "no_fix"}]}
+    gn = collect(open_stream(parse_scenario(scenario(g), name="x"), seed=0)).gnss
+    inside = (gn.t_meas >= 1.0) & (gn.t_meas < 2.0)
+    assert inside.sum() == 5
+    assert (gn.status[inside] == -1).all() and (gn.status[~inside] == 0).all()
+    assert np.isnan(gn.lat[inside]).all() and np.isnan(gn.v_n[inside]).all()
+    assert np.isfinite(gn.lat[~inside]).all()
+    fix, vel = m.encode_gnss(gn)
+    assert len(vel) == len(fix) - 5

@@ -88,7 +88,7 @@ def test_player_plays_the_gnss_topics_as_recorded(tmp_path):
         rec = g.add(lambda c: RecorderNode(context=c, parameter_overrides=params(
             output=str(replayed))))
         player = g.add(lambda c: PlayerNode(context=c, parameter_overrides=params(
-            bag=str(offline), rate=0.0)))
+            bag=str(offline), rate=0.0, wait_for_subscriptions=DATA_TOPICS)))
         assert g.join(player, 60), "player did not finish"
         assert g.join(rec, 30), "recorder did not stop"
     a, b = read_raw(replayed), read_raw(offline)
