@@ -239,8 +239,9 @@ def test_latency_shifts_the_stamps_exactly(tmp_path):
     fix, truth = matched_truth(topics, 0.25)   # asserts a truth stamp at every stamp - latency
     e = enu_error(*(np.radians(fix[k]) for k in ("latitude", "longitude")), fix["altitude"],
                   *(np.radians(truth[k]) for k in ("latitude", "longitude")), truth["altitude"])
-    # rounding of a geodetic -> ECEF -> geodetic round trip at 6.4e6 m: nanometres
-    assert np.abs(e).max() < 1e-6
+    # rounding of a geodetic -> ECEF -> geodetic round trip at 6.4e6 m (ulp 9.3e-10 m):
+    # nanometres; 1e-7 m is ~100 ulp
+    assert np.abs(e).max() < 1e-7
     assert fix["stamp"][0] == 250_000_000
     np.testing.assert_array_equal(np.diff(fix["stamp"]), 100_000_000)
     # noise on: latency 0 and 0.25 s give the same fixes, stamped 0.25 s apart (ns exact);
@@ -287,7 +288,9 @@ def test_lever_arm_is_exact_on_a_turning_rolling_trajectory(tmp_path):
     p_ant = odom["position"][idx] + c_map_b @ r
     p_fix = earth.geodetic_to_enu(np.radians(fix["latitude"]), np.radians(fix["longitude"]),
                                   fix["altitude"], origin.lat, origin.lon, origin.h)
-    assert np.abs(p_fix - p_ant).max() < 1e-6          # rounding at ~1 km from the origin
+    # rounding: geodetic <-> ECEF round trips at 6.4e6 m, whose ulp is 9.3e-10 m (measured
+    # 5e-9 m); 1e-7 m is ~100 ulp, far below any lever-arm term (metres)
+    assert np.abs(p_fix - p_ant).max() < 1e-7
     assert np.abs(p_fix - odom["position"][idx]).max() > 1.0     # the lever arm matters
     # velocity: v_map = C_map_b (v_b + omega_eb_b x r), rotated to ENU at the antenna
     v_map = np.einsum("nij,nj->ni", c_map_b,
@@ -295,7 +298,8 @@ def test_lever_arm_is_exact_on_a_turning_rolling_trajectory(tmp_path):
     lat_a, lon_a = np.radians(fix["latitude"]), np.radians(fix["longitude"])
     rot = earth.mat_ne(lat_a, lon_a) @ earth.mat_ne(origin.lat, origin.lon).T
     v_ant = np.einsum("nij,nj->ni", rot, v_map)
-    assert np.abs(vel["linear"] - v_ant).max() < 1e-10 * 30.0 * 100
+    # rounding of ~30 m/s through a few rotations: ~100 ulp of 30 m/s (measured 3e-14)
+    assert np.abs(vel["linear"] - v_ant).max() < 100 * 30.0 * np.finfo(float).eps
     # the rotation part is not small here: omega x r reaches 0.1 m/s and more
     w_x_r = np.linalg.norm(np.cross(odom["angular"][idx], r), axis=1)
     assert w_x_r.max() > 0.1
