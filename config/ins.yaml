@@ -19,5 +19,8 @@ ins:
     base_frame: ""                # child frame of ins/odom, frame of ins/fix; "" = the metadata's, else the truth's, else base_link; default: ""
     max_gap_s: 1.0                # [s] longest increment gap bridged by interpolation; after a longer one: re-initialise from the next truth pair (initial_source truth) or stop integrating, (0, 3600]; default: 1.0
     qos_depth: 0                  # [messages] history of the reliable ins/* publishers: 0 = keep all (a lagging reliable subscriber slows the node, nothing lost); N = keep the last N, 0 .. 1e6; default: 0
+    imu_mount_source: metadata    # IMU mounting the INS compensates (navigating base_link): metadata (trajgen/metadata imu_mount, else the two parameters below), parameters (always those), none; default: metadata
+    lever_arm_m: [0.0, 0.0, 0.0]  # [m] IMU point from the base_link origin, base_link FLU axes (see imu_mount_source), each within +-100; default: [0, 0, 0]
+    mount_rpy_deg: [0.0, 0.0, 0.0]  # [deg] imu_link roll, pitch, yaw relative to base_link, REP-103 fixed axes (see imu_mount_source); default: [0, 0, 0]
     exit_when_input_gone: true    # finish (integrate the tail, publish) and exit once every IMU publisher has left and end_quiet_s passed; default: true
     end_quiet_s: 0.5              # [s] quiet time before finishing after the publishers left, 0 .. 3600; default: 0.5

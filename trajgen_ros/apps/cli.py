@@ -145,6 +145,16 @@ def build_parser():
                    help="IMU rate [Hz] (default: the bag's metadata, else the median stamp "
                         "spacing)")
     i.add_argument("--storage", choices=("mcap", "sqlite3"), default="mcap")
+    i.add_argument("--lever-arm", nargs=3, type=_float("--lever-arm"), default=None,
+                   metavar=("X", "Y", "Z"),
+                   help="IMU lever arm from base_link, base_link FLU axes [m] (default: the "
+                        "bag's metadata imu_mount, else none); the INS compensates it")
+    i.add_argument("--mount-rpy-deg", nargs=3, type=_float("--mount-rpy-deg"), default=None,
+                   metavar=("R", "P", "Y"),
+                   help="imu_link roll, pitch, yaw relative to base_link [deg] (REP-103; "
+                        "default: the bag's metadata, else 0 0 0)")
+    i.add_argument("--no-mount-compensation", action="store_true",
+                   help="ignore the bag's imu_mount: navigate the IMU point in imu_link axes")
 
     c = sub.add_parser("compare", help="errors of ins/* against ground_truth/*")
     c.add_argument("bag")
@@ -350,15 +360,23 @@ def _describe(model):
 # ----------------------------------------------------------------------------- ins
 
 def cmd_ins(args):
-    from trajgen_ros.apps.ins import ins_bag
+    from trajgen_ros.apps.ins import ins_bag, mount_from_options
 
+    mount = mount_from_options(args.lever_arm, args.mount_rpy_deg)
+    if args.no_mount_compensation:
+        if mount is not None:
+            raise InputError("--no-mount-compensation", "cannot be combined with --lever-arm "
+                             "or --mount-rpy-deg", True)
+    elif mount is None:
+        mount = "metadata"
     with Progress("ins", "msg") as progress:
         res = ins_bag(args.input, args.output, algorithm=args.algorithm, source=args.source,
                       gravity_model=args.gravity_model, earth_rate=args.earth_rate,
                       second_order_rotation=args.second_order_rotation, gaps=args.gaps,
                       max_gap_s=args.max_gap_s,
                       imu_dt=1.0 / args.imu_rate if args.imu_rate else None,
-                      storage=args.storage, progress=progress)
+                      storage=args.storage, progress=progress,
+                      mount=None if args.no_mount_compensation else mount)
     print(f"ins        {args.algorithm}: {res.states} updates from {res.increments} increments "
           f"({args.source})")
     for note in res.report.messages():

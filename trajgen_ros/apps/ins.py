@@ -21,6 +21,8 @@ import numpy as np
 
 from trajgen_ros.core import frames as frames_math
 from trajgen_ros.core.samples import NavStates
+from trajgen_ros.core.mount_ins import MountedIns
+from trajgen_ros.core.sensor import ImuMount, parse_mount
 from trajgen_ros.core.strapdown import MAX_GAP_S, STAMP_TOLERANCE, StrapdownIns
 from trajgen_ros.core.stream import (PERIOD_SPACINGS, ImuInput, StampPairer, imu_period_ns,
                                      initial_epoch, order_notes, unpaired_notes)
@@ -29,6 +31,45 @@ from trajgen_ros.io import messages as m
 from trajgen_ros.io.bag import (WINDOW_MESSAGES, BagStream, BagWriter, WindowDecoder,
                                 message_total,
                                 check_output_path, stream_setup)
+
+def _mount_choice(mount, meta, notes):
+    """The mount to compensate (see :func:`ins_bag`), with a note when it is not the bag's."""
+    raw = (meta or {}).get("imu_mount")
+    bag = parse_mount(raw, field="metadata.imu_mount") if raw is not None else None
+    if isinstance(mount, str) and mount == "metadata":
+        if bag is not None:
+            notes.append(f"IMU mount from the metadata (lever arm {bag.to_dict()['lever_arm_m']} "
+                         f"m, rpy {bag.to_dict()['rpy_deg']} deg) compensated: the INS "
+                         "navigates base_link")
+        return None if bag is None or bag.is_identity else bag
+    if mount is None:
+        if bag is not None and not bag.is_identity:
+            notes.append("IMU mount of the metadata not compensated (as asked): the INS "
+                         "navigates the IMU in its axes")
+        return None
+    if not isinstance(mount, ImuMount):
+        raise InputError("mount", "must be 'metadata', None or an ImuMount", mount)
+    if bag is not None and bag != mount:
+        notes.append(f"IMU mount {mount.to_dict()} as given, not the metadata's {bag.to_dict()}")
+    return None if mount.is_identity else mount
+
+
+def mount_from_options(lever_arm=None, rpy_deg=None):
+    """
+    An :class:`ImuMount` from the ``--lever-arm`` and ``--mount-rpy-deg`` values (3 numbers
+    each, None: zeros), or None when both are None; an error names the option.
+    """
+    if lever_arm is None and rpy_deg is None:
+        return None
+    raw = {"lever_arm_m": list(lever_arm or (0.0, 0.0, 0.0)),
+           "rpy_deg": list(rpy_deg or (0.0, 0.0, 0.0))}
+    try:
+        return parse_mount(raw, field="imu_mount")
+    except InputError as err:
+        field = err.field.replace("imu_mount.lever_arm_m", "--lever-arm").replace(
+            "imu_mount.rpy_deg", "--mount-rpy-deg")
+        raise InputError(field, err.message, err.value) from None
+
 
 def _by_topic(window):
     """topic -> (timestamps, datas) of a window, each topic in its own order."""
@@ -98,7 +139,8 @@ def _initial(truth, i, t_start, origin, start_ns):
 
 def ins_bag(input_bag, output_bag, *, algorithm, source="increments", gravity_model=None,
             earth_rate=None, second_order_rotation=False, gaps="error", max_gap_s=MAX_GAP_S,
-            imu_dt=None, storage="mcap", window=WINDOW_MESSAGES, out=None, progress=None):
+            imu_dt=None, storage="mcap", window=WINDOW_MESSAGES, out=None, progress=None,
+            mount="metadata"):
     """
     Run the INS over a bag and write the output bag, in windows.
 
@@ -124,6 +166,11 @@ def ins_bag(input_bag, output_bag, *, algorithm, source="increments", gravity_mo
     progress : callable, optional
         ``progress(n, total)`` after each window read: its messages and the bag's (None when
         the bag's index does not say).
+    mount : "metadata", None or ImuMount
+        The IMU mounting to compensate (:class:`trajgen_ros.core.mount_ins.MountedIns`, the
+        INS then navigates base_link): the metadata's ``imu_mount`` (default; none: the IMU
+        at base_link), none (``None``: no compensation), or this one (a note when it
+        differs from the metadata's).
 
     Returns
     -------
@@ -159,6 +206,7 @@ def ins_bag(input_bag, output_bag, *, algorithm, source="increments", gravity_mo
             else:
                 model[key] = default
                 notes.append(f"{key} {default} assumed (the bag does not say; {flag} sets it)")
+        mount = _mount_choice(mount, meta, notes)
         for note in notes:
             print(f"note       {note}", file=out)
         have_inc = m.TOPIC_DTHETA in firsts and m.TOPIC_DV in firsts
@@ -182,7 +230,7 @@ def ins_bag(input_bag, output_bag, *, algorithm, source="increments", gravity_mo
             writer.add_topic(m.TOPIC_INS_FIX, m.NAVSATFIX)
             run = _Run(stream, setup, writer, keep, imu_topics, dt=dt, algorithm=algorithm,
                        model=model, second_order_rotation=second_order_rotation, gaps=gaps,
-                       max_gap_s=max_gap_s)
+                       max_gap_s=max_gap_s, mount=mount)
             result = run.go(window, progress)
             writer.close()
         except BaseException:
@@ -206,8 +254,9 @@ class _Run:
     """The state of one streamed INS run (see :func:`ins_bag`)."""
 
     def __init__(self, stream, setup, writer, keep, imu_topics, *, dt, algorithm, model,
-                 second_order_rotation, gaps, max_gap_s):
+                 second_order_rotation, gaps, max_gap_s, mount=None):
         self.stream, self.setup, self.keep = stream, setup, set(keep)
+        self.mount = mount
         self.output = _OrderedOutput(writer, keep + [m.TOPIC_INS_ODOM, m.TOPIC_INS_FIX])
         self.imu_topics = imu_topics
         self.imu = ImuInput(source="increments" if "dtheta" in imu_topics else "imu",
@@ -294,7 +343,10 @@ class _Run:
         t = (rest[0] - self.setup.start_time_ns) / 1e9
         initial = _initial(truth, i, float(t[0]) - self.dt, self.setup.origin,
                            self.setup.start_time_ns)
-        self.ins = StrapdownIns(initial=initial, dt=self.dt, **self.kw)
+        if self.mount is None:
+            self.ins = StrapdownIns(initial=initial, dt=self.dt, **self.kw)
+        else:
+            self.ins = MountedIns(initial=initial, dt=self.dt, mount=self.mount, **self.kw)
         self._emit(initial)
         self._feed(rest)
 

@@ -19,7 +19,7 @@ from typing import Iterator
 import numpy as np
 
 from .cost import DEFAULT_MAX_COST_S
-from .imu import INVERSIONS, IncrementStream
+from .imu import INVERSIONS, IncrementStream, sensor_for
 from .samples import ImuSamples, NavStates, Origin
 from .scenario import Scenario, with_rates
 from .trajectory import Trajectory, rfu_to_flu
@@ -158,7 +158,12 @@ class GenerationStream:
             count = min(n, VARIANCE_POINTS)
             i = (np.arange(count, dtype=np.int64) * n) // count       # intervals, from 0
             t_mid = (2 * i + 1) / (2.0 * self.imu_rate_hz)
-            om, f, _ = self.trajectory.rates_and_force(t_mid)
+            from .sensor import sensor_model
+            sensor = sensor_model(self.scenario)
+            if sensor is None:
+                om, f, _ = self.trajectory.rates_and_force(t_mid)
+            else:       # the mounted IMU's rate and force (imu_link)
+                om, f = sensor.rates_and_force(self.trajectory, t_mid)
             rate, force = rfu_to_flu(om), rfu_to_flu(f)
         return m.output_variance_from_rates(rate, force, dt=self.dt,
                                             duration=self.n_imu * self.dt)
@@ -369,6 +374,7 @@ def open_stream(scenario, *, inversion="exact", ideal=False, seed=0, imu_rate_hz
         from .errors import parse_error_model
         error_model = parse_error_model(None if ideal else sc.imu_errors, field="imu_errors")
     traj = Trajectory(sc, max_cost_s=max_cost_s)
+    sensor_for(traj, inversion)     # an imu_mount refuses one_plus_previous, before any work
     if traj.sample_count(sc.imu_rate_hz) < 2:
         raise InputError("segments", "the scenario is shorter than two IMU samples "
                          f"({traj.duration:.6g} s at {sc.imu_rate_hz:g} Hz)", None, show_value=False)

@@ -119,7 +119,7 @@ _CHEB_MAX_LEVELS = 12
 
 
 def exact_increments_rfu(traj, t_samples, dt, *, points=CHEB_POINTS, wr=CHEB_WR,
-                         chunk=1 << 16, t_start=None):
+                         chunk=1 << 16, t_start=None, sensor=None):
     """
     Exact increments over ``(t_k - dt, t_k]`` from Chebyshev interpolants, RFU.
 
@@ -150,10 +150,14 @@ def exact_increments_rfu(traj, t_samples, dt, *, points=CHEB_POINTS, wr=CHEB_WR,
     t_start : float, optional
         Start of the first interval (default ``t_samples[0] - dt``), see
         :func:`interval_integrals`.
+    sensor : SensorModel, optional
+        A mounted IMU (:mod:`.sensor`): its smooth integrands on the cells, its boundary
+        term at the interval ends; None: the IMU at base_link in its axes.
 
     Returns
     -------
-    dtheta, dv : (N, 3) [rad], [m/s] in the RFU body frame.
+    dtheta, dv : (N, 3) [rad], [m/s] in the RFU body frame (sensor axes, RFU labels, with
+        a ``sensor``).
     """
     t_samples = np.asarray(t_samples, dtype=float)
     n = len(t_samples)
@@ -163,6 +167,8 @@ def exact_increments_rfu(traj, t_samples, dt, *, points=CHEB_POINTS, wr=CHEB_WR,
     edges = _edges(t_samples, dt, t_start)
     start, length, k, piece = _subintervals_edges(traj, edges)
     bandwidth = np.array([pc.bandwidth() for pc in traj.pieces])
+    if sensor is not None:
+        bandwidth = sensor.bandwidth(bandwidth)
     rate_floor = 8.0 * np.finfo(float).eps * np.array([getattr(pc, "rate_peak", float)()
                                                        for pc in traj.pieces])
     r_max = np.minimum(0.5 * CHEB_MAX_CELL, wr / np.maximum(bandwidth, 1e-300))
@@ -176,7 +182,8 @@ def exact_increments_rfu(traj, t_samples, dt, *, points=CHEB_POINTS, wr=CHEB_WR,
         bad = []
         for sl in _cell_chunks(piece, per_cell, chunk):
             bad.append(_cheb_chunk(traj, bandwidth, start[sl], length[sl], k[sl], piece[sl],
-                                   per_cell[sl], points, out, rate_floor=rate_floor))
+                                   per_cell[sl], points, out, rate_floor=rate_floor,
+                                   sensor=sensor))
         bad = np.concatenate(bad)
         if not bad.any():
             break
@@ -191,7 +198,9 @@ def exact_increments_rfu(traj, t_samples, dt, *, points=CHEB_POINTS, wr=CHEB_WR,
     else:  # pragma: no cover - a bandwidth beyond any cell size: accept the last fit
         for sl in _cell_chunks(piece, per_cell, chunk):
             _cheb_chunk(traj, bandwidth, start[sl], length[sl], k[sl], piece[sl],
-                        per_cell[sl], points, out, accept=True)
+                        per_cell[sl], points, out, accept=True, sensor=sensor)
+    if sensor is not None:
+        out[:, 3:] += sensor.boundary_increments(traj, edges)
     return out[:, :3], out[:, 3:]
 
 
@@ -232,7 +241,7 @@ def _cell_chunks(piece, per_cell, chunk):
 
 
 def _cheb_chunk(traj, bandwidth, start, length, k, piece, per_cell, points, out,
-                accept=False, rate_floor=None):
+                accept=False, rate_floor=None, sensor=None):
     """
     Fit, check and integrate the cells of one chunk; add the good cells' integrals to
     ``out`` (rows ``k``).  Returns the mask of sub-intervals in cells that failed.
@@ -256,6 +265,8 @@ def _cheb_chunk(traj, bandwidth, start, length, k, piece, per_cell, points, out,
     tau_lo = tau_lo + mid_lo[:, None]
     om, f, _ = traj.rates_and_force(tau.ravel(), np.repeat(piece[first], points), local=True,
                                     tau_lo=tau_lo.ravel())
+    if sensor is not None:
+        om, f = sensor.integrand(om, f)
     values = np.concatenate([om, f], axis=1).reshape(len(first), points, 6)
     # fit the variation about the middle node: a constant integrand fits with no noise
     ref = values[:, points // 2, :].copy()
@@ -287,7 +298,8 @@ def _cheb_chunk(traj, bandwidth, start, length, k, piece, per_cell, points, out,
     return ~good
 
 
-def quadrature_increments_rfu(traj, t_samples, dt, *, n_gl=8, panel_rad=0.5, chunk=300_000):
+def quadrature_increments_rfu(traj, t_samples, dt, *, n_gl=8, panel_rad=0.5, chunk=300_000,
+                              sensor=None):
     """
     The exact increments by Gauss-Legendre quadrature (:func:`interval_integrals`), RFU:
     an independent way to the same numbers as :func:`exact_increments_rfu` (a reference
@@ -301,17 +313,24 @@ def quadrature_increments_rfu(traj, t_samples, dt, *, n_gl=8, panel_rad=0.5, chu
         Sample period [s].
     n_gl, panel_rad, chunk
         See :func:`interval_integrals`.
+    sensor : SensorModel, optional
+        As :func:`exact_increments_rfu`.
 
     Returns
     -------
-    dtheta, dv : (N, 3) [rad], [m/s] in the RFU body frame.
+    dtheta, dv : (N, 3) [rad], [m/s] in the RFU body frame (sensor axes with a ``sensor``).
     """
     def rates_and_force(times, pieces):
         om, f, _ = traj.rates_and_force(times, pieces)
+        if sensor is not None:
+            om, f = sensor.integrand(om, f)
         return np.hstack([om, f])
 
     both = interval_integrals(traj, t_samples, dt, rates_and_force, width=6, n_gl=n_gl,
                               panel_rad=panel_rad, chunk=chunk)
+    if sensor is not None:
+        both[:, 3:] += sensor.boundary_increments(traj, _edges(np.asarray(t_samples, dtype=float),
+                                                               dt, None))
     return both[:, :3], both[:, 3:]
 
 
@@ -332,8 +351,12 @@ def _subintervals_edges(traj, edges):
     return start, stop - start, k, piece
 
 
-def traditional_increments_rfu(traj, t_samples, dt):
-    """Rates and specific force at the sample times times ``dt`` (eq. 12-20), RFU."""
+def traditional_increments_rfu(traj, t_samples, dt, *, sensor=None):
+    """Rates and specific force at the sample times times ``dt`` (eq. 12-20), RFU (with a
+    ``sensor``: its pointwise values, :meth:`.sensor.SensorModel.rates_and_force`)."""
+    if sensor is not None:
+        om, f = sensor.rates_and_force(traj, np.asarray(t_samples, dtype=float))
+        return om * dt, f * dt
     om, f, _ = traj.rates_and_force(np.asarray(t_samples, dtype=float))
     return om * dt, f * dt
 
@@ -469,20 +492,35 @@ def increments(traj, t_samples, dt, *, inversion="exact"):
     """
     Ideal increments over ``(t_k - dt, t_k]`` in the FLU body frame.
 
+    With an ``imu_mount`` in the trajectory's scenario, the increments of the mounted IMU in
+    imu_link axes (:mod:`.sensor`).
+
     Returns
     -------
     dtheta, dv : (N, 3) FLU [rad], [m/s].
     """
+    sensor = sensor_for(traj, inversion)
     if inversion == "exact":
-        th, v = exact_increments_rfu(traj, t_samples, dt)
+        th, v = exact_increments_rfu(traj, t_samples, dt, sensor=sensor)
     elif inversion == "one_plus_previous":
         th, v = one_plus_previous_increments_rfu(traj, t_samples, dt)
     elif inversion == "traditional":
-        th, v = traditional_increments_rfu(traj, t_samples, dt)
+        th, v = traditional_increments_rfu(traj, t_samples, dt, sensor=sensor)
     else:
         raise InputError("inversion", f"must be one of {list(INVERSIONS)}", inversion)
     from .trajectory import rfu_to_flu
     return rfu_to_flu(th), rfu_to_flu(v)   # MAT_FLU_RFU @ each row
+
+
+def sensor_for(traj, inversion):
+    """The scenario's :class:`.sensor.SensorModel` (None: IMU at base_link); refused with
+    ``one_plus_previous``, which inverts the base_link truth attitude and velocity."""
+    from .sensor import sensor_model
+    sensor = sensor_model(getattr(traj, "scenario", None))
+    if sensor is not None and inversion == "one_plus_previous":
+        raise InputError("inversion", "one_plus_previous inverts the base_link truth and "
+                         "cannot model an imu_mount; use exact or traditional", inversion)
+    return sensor
 
 
 class IncrementStream:
@@ -510,6 +548,7 @@ class IncrementStream:
         self.rate_hz = float(rate_hz)
         self.dt = 1.0 / self.rate_hz
         self.inversion = inversion
+        self.sensor = sensor_for(traj, inversion)
         self._carry = [0.0] * 6
         self._next = 0
 
@@ -539,10 +578,11 @@ class IncrementStream:
         t = np.arange(k_a + 1, k_b + 1) / self.rate_hz
         t_start = k_a / self.rate_hz
         if self.inversion == "exact":
-            th, v = exact_increments_rfu(self.traj, t, self.dt, t_start=t_start)
+            th, v = exact_increments_rfu(self.traj, t, self.dt, t_start=t_start,
+                                         sensor=self.sensor)
         elif self.inversion == "one_plus_previous":
             th, v = one_plus_previous_increments_rfu(self.traj, t, self.dt, t_start=t_start,
                                                      carry=self._carry)
         else:
-            th, v = traditional_increments_rfu(self.traj, t, self.dt)
+            th, v = traditional_increments_rfu(self.traj, t, self.dt, sensor=self.sensor)
         return rfu_to_flu(th), rfu_to_flu(v)

@@ -61,6 +61,7 @@ class Scenario:
     notes: str = ""
     source: str = ""
     joins: str = "instant"   #: "instant" (rate steps, the paper) | "smooth" (blended)
+    imu_mount: object = None  #: core.sensor.ImuMount, or None: the IMU at base_link
 
     @property
     def known_duration(self):
@@ -111,6 +112,8 @@ def parse_scenario(data, *, name="scenario", source=""):
     axes = f.choice("body_axes", ("flu", "rfu"), "flu")
     errs = f.raw("imu_errors", None)
     joins = f.choice("joins", JOINS, "instant")
+    from .sensor import parse_mount
+    mount = parse_mount(f.raw("imu_mount", None))
     segs_raw = f.raw("segments")
     if not isinstance(segs_raw, list) or not segs_raw:
         raise InputError("segments", "must be a non-empty list of segments", segs_raw)
@@ -122,7 +125,8 @@ def parse_scenario(data, *, name="scenario", source=""):
     sc = Scenario(name=nm, lat0=lat0, lon0=lon0, h0=h0, euler0=(psi0, th0, ga0), v0_n=v0,
                   imu_rate_hz=imu_rate, truth_rate_hz=truth_rate, gravity_model=grav,
                   earth_rate=earth_rate, body_axes=axes, segments=segs, imu_errors=errs,
-                  description=desc, notes=notes, source=source, joins=joins)
+                  description=desc, notes=notes, source=source, joins=joins,
+                  imu_mount=mount)
     # durations of turn / pitch segments depend on the state; Trajectory checks the total.
     return sc
 

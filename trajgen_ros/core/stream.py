@@ -480,7 +480,7 @@ class InsInput:
 
     # -- runs
 
-    def start(self, initial, *, epoch_ns, dt_ns, start_ns, **ins_options):
+    def start(self, initial, *, epoch_ns, dt_ns, start_ns, mount=None, **ins_options):
         """
         Begin a run at ``epoch_ns`` from the state ``initial`` (its ``t`` is replaced by the
         epoch in the run's time base).
@@ -495,6 +495,9 @@ class InsInput:
         start_ns : int
             ROS time of the scenario start (the metadata's), else the epoch: the time base is
             its whole second (:func:`time_base_ns`).
+        mount : ImuMount, optional
+            An IMU mounting to compensate (:class:`~.mount_ins.MountedIns`: the run
+            navigates base_link from imu_link increments).
         **ins_options
             Keyword arguments of :class:`StrapdownIns` (``dt``, ``initial`` and ``gaps``
             excepted: the live stream bridges).
@@ -511,8 +514,13 @@ class InsInput:
         init = NavStates(t=np.array([t0]), q_nb=initial.q_nb[:1], v_n=initial.v_n[:1],
                          lat=initial.lat[:1], lon=initial.lon[:1], h=initial.h[:1],
                          omega_nb_b=initial.omega_nb_b[:1], a_n=initial.a_n[:1])
-        self.ins = StrapdownIns(initial=init, dt=self.dt_ns / 1e9, gaps="bridge",
-                                **ins_options)
+        if mount is None:
+            self.ins = StrapdownIns(initial=init, dt=self.dt_ns / 1e9, gaps="bridge",
+                                    **ins_options)
+        else:
+            from .mount_ins import MountedIns
+            self.ins = MountedIns(initial=init, dt=self.dt_ns / 1e9, mount=mount,
+                                  gaps="bridge", **ins_options)
         self.runs += 1
         self._truth_ns = self._truth_ns[self._truth_ns > epoch_ns]
         events = []

@@ -286,14 +286,18 @@ def encode_metadata(origin, *, start_time=0.0, imu_dt=None, frames=Frames(), sce
 
 def _generated_metadata(scenario, origin, trajectory, *, imu_dt, seed, inversion, error_model,
                         start_time, frames):
-    """The ``/trajgen/metadata`` topic of a generation run (one message)."""
+    """The ``/trajgen/metadata`` topic of a generation run (one message); ``imu_mount``
+    (lever arm [m], rpy [deg], :meth:`~trajgen_ros.core.sensor.ImuMount.to_dict`) only when the
+    scenario has one."""
+    mount = getattr(scenario, "imu_mount", None)
+    more = {} if mount is None else {"imu_mount": mount.to_dict()}
     return encode_metadata(
         origin, start_time=start_time, imu_dt=imu_dt, frames=frames, scenario=scenario.name,
         seed=seed, inversion=inversion,
         extra={"gravity_model": scenario.gravity_model, "earth_rate": bool(scenario.earth_rate),
                "imu_rate_hz": scenario.imu_rate_hz, "truth_rate_hz": scenario.truth_rate_hz,
                "ideal": bool(error_model.is_ideal),
-               "segments": trajectory.segment_spans()})
+               "segments": trajectory.segment_spans(), **more})
 
 
 def encode_generated(gen, *, start_time=0.0, frames=Frames()):

@@ -36,8 +36,8 @@ losing messages, and one that acknowledges nothing for 10 s has messages dropped
 logged once), the latched
 ``trajgen/metadata`` (transient local) describing the run, ``/clock``, and, when the
 ``tf2_msgs`` Python package is installed, ``/tf`` (``map -> base_link`` at the truth rate)
-and the latched ``/tf_static`` (``base_link -> imu_link``, identity).  Without ``tf2_msgs``
-(e.g. the PyPI ROS wheels) the node says so once and publishes no TF.
+and the latched ``/tf_static`` (``base_link -> imu_link``, the scenario's ``imu_mount``).
+Without ``tf2_msgs`` (e.g. the PyPI ROS wheels) the node says so once and publishes no TF.
 
 The end
 -------
@@ -304,7 +304,9 @@ class GeneratorNode(TrajgenNode):
         return True
 
     def _publish_tf_static(self):
-        """The latched ``/tf_static`` base_link -> imu_link (identity)."""
+        """The latched ``/tf_static`` base_link -> imu_link: the scenario's ``imu_mount``
+        (translation: the lever arm [m], rotation: ``q_bs`` x, y, z, w, :mod:`core.sensor`),
+        identity without one."""
         from builtin_interfaces.msg import Time
         from geometry_msgs.msg import TransformStamped
         from tf2_msgs.msg import TFMessage
@@ -314,7 +316,13 @@ class GeneratorNode(TrajgenNode):
                                nanosec=self.start_ns % 1_000_000_000)
         st.header.frame_id = self.frames.base
         st.child_frame_id = self.frames.imu
-        st.transform.rotation.w = 1.0
+        mount = self.stream.scenario.imu_mount
+        if mount is None:
+            st.transform.rotation.w = 1.0
+        else:
+            tr, q = st.transform.translation, st.transform.rotation
+            tr.x, tr.y, tr.z = (float(v) for v in mount.lever_arm)
+            q.x, q.y, q.z, q.w = (float(v) for v in mount.q_bs)
         self.tf_static_pub.publish(TFMessage(transforms=[st]))
 
     # ----------------------------------------------------------------- the end

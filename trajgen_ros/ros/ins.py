@@ -115,6 +115,14 @@ PARAMS = (
     Param("max_gap_s", 1.0, "Longest gap in the increments bridged by interpolation; after a "
           "longer one the node re-initialises from the next truth pair (initial_source: "
           "truth) or stops integrating", unit="s", lo=0.0, lo_open=True, hi=3600.0),
+    Param("imu_mount_source", "metadata", "IMU mounting to compensate (the INS then "
+          "navigates base_link): the trajgen/metadata imu_mount, else the lever_arm_m / "
+          "mount_rpy_deg parameters (metadata); those parameters always (parameters); none",
+          choices=("metadata", "parameters", "none")),
+    Param("lever_arm_m", [0.0, 0.0, 0.0], "IMU point from the base_link origin, base_link "
+          "FLU axes (imu_mount_source)", unit="m", length=3),
+    Param("mount_rpy_deg", [0.0, 0.0, 0.0], "imu_link roll, pitch, yaw relative to base_link, "
+          "REP-103 fixed axes (imu_mount_source)", unit="deg", length=3),
     Param("exit_when_input_gone", True, "Finish and exit once every publisher of the IMU "
           "topics has left and the stream is quiet"),
     Param("end_quiet_s", 0.5, "Quiet time after the publishers left before finishing",
@@ -171,6 +179,7 @@ class InsNode(TrajgenNode):
             if abs(float(np.linalg.norm(q)) - 1.0) > 1e-6:
                 raise InputError("initial_q_nb", "must be a unit quaternion (x, y, z, w)",
                                  p["initial_q_nb"])
+        self.param_mount = self._param_mount()     # checked before anything runs
         reliable = keep_all_qos()
         self.queues = {}
         if p["input"] == "increments":
@@ -375,16 +384,47 @@ class InsNode(TrajgenNode):
         self.frames = m.Frames(map=p["map_frame"] or frames.get("map") or "map",
                                base=p["base_frame"] or frames.get("base") or "base_link")
         self.origin = origin
+        mount = self._mount(meta)
         first, events = self.input.start(
             initial, epoch_ns=chosen, dt_ns=dt_ns,
             start_ns=int(meta.get("start_time_ns", chosen)), algorithm=p["algorithm"],
             gravity_model=gravity, earth_rate=earth_rate,
-            second_order_rotation=p["second_order_rotation"], max_gap_s=p["max_gap_s"])
+            second_order_rotation=p["second_order_rotation"], max_gap_s=p["max_gap_s"],
+            mount=mount)
         self._events(events)
         self._publish(first)
         self.get_logger().info(
             f"initialised at {chosen} ns ({p['initial_source']}); {p['algorithm']}, "
             f"dt {self.ins.dt:g} s, gravity {gravity}, earth rate {earth_rate}")
+
+    def _mount(self, meta):
+        """The ImuMount to compensate (parameter ``imu_mount_source``), or None."""
+        from trajgen_ros.core.sensor import parse_mount
+        p = self.p
+        source = p["imu_mount_source"]
+        if source == "none":
+            return None
+        mount = None
+        if source == "metadata" and meta.get("imu_mount") is not None:
+            mount = parse_mount(meta["imu_mount"], field="trajgen/metadata.imu_mount")
+        if mount is None:
+            mount = self.param_mount
+        if mount.is_identity:
+            return None
+        self.get_logger().info(f"IMU mount compensated: {mount.to_dict()}")
+        return mount
+
+    def _param_mount(self):
+        """The ImuMount of the lever_arm_m / mount_rpy_deg parameters (an error names one)."""
+        from trajgen_ros.core.sensor import parse_mount
+        raw = {"lever_arm_m": list(self.p["lever_arm_m"]),
+               "rpy_deg": list(self.p["mount_rpy_deg"])}
+        try:
+            return parse_mount(raw, field="imu_mount")
+        except InputError as err:
+            field = err.field.replace("imu_mount.lever_arm_m", "lever_arm_m").replace(
+                "imu_mount.rpy_deg", "mount_rpy_deg")
+            raise InputError(field, err.message, err.value) from None
 
     def _publish(self, states):
         from trajgen_ros.io import messages as m
