@@ -64,6 +64,19 @@ def _number(name, *, positive):
     return conv
 
 
+def _signed_float(name):
+    """argparse type: a finite float of either sign."""
+    def conv(text):
+        try:
+            x = float(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"{name}: must be a number, got {text!r}") from None
+        if not math.isfinite(x):
+            raise argparse.ArgumentTypeError(f"{name}: must be a finite number, got {text!r}")
+        return x
+    return conv
+
+
 def _positive_float(name):
     return _number(name, positive=True)
 
@@ -145,11 +158,11 @@ def build_parser():
                    help="IMU rate [Hz] (default: the bag's metadata, else the median stamp "
                         "spacing)")
     i.add_argument("--storage", choices=("mcap", "sqlite3"), default="mcap")
-    i.add_argument("--lever-arm", nargs=3, type=_float("--lever-arm"), default=None,
+    i.add_argument("--lever-arm", nargs=3, type=_signed_float("--lever-arm"), default=None,
                    metavar=("X", "Y", "Z"),
                    help="IMU lever arm from base_link, base_link FLU axes [m] (default: the "
                         "bag's metadata imu_mount, else none); the INS compensates it")
-    i.add_argument("--mount-rpy-deg", nargs=3, type=_float("--mount-rpy-deg"), default=None,
+    i.add_argument("--mount-rpy-deg", nargs=3, type=_signed_float("--mount-rpy-deg"), default=None,
                    metavar=("R", "P", "Y"),
                    help="imu_link roll, pitch, yaw relative to base_link [deg] (REP-103; "
                         "default: the bag's metadata, else 0 0 0)")

@@ -30,13 +30,23 @@ import numpy as np
 from . import earth
 from .rotation import mat_to_quat, quat_to_mat
 from .samples import NavStates
+from .sensor import _cross, rows_times
 from .strapdown import StrapdownIns
 
 __all__ = ["MountedIns", "base_to_imu_point", "imu_point_to_base"]
 
 
-def _cross(a, b):
-    return np.cross(a, b)
+def _t(mat):
+    """Transposes of (N, 3, 3) matrices."""
+    return np.swapaxes(mat, -1, -2)
+
+
+def _mm(a, b):
+    """``a_n @ b_n`` of (N, 3, 3) stacks, explicit sums (see :func:`.sensor.rows_times`)."""
+    out = np.empty(np.broadcast_shapes(a.shape, b.shape))
+    for j in range(3):
+        out[..., :, j] = rows_times(a, b[..., :, j])
+    return out
 
 
 def base_to_imu_point(states, mount, *, earth_rate=True):
@@ -56,20 +66,19 @@ def base_to_imu_point(states, mount, *, earth_rate=True):
     r = np.asarray(mount.lever_arm, dtype=float)
     c_nb = quat_to_mat(np.asarray(states.q_nb, dtype=float))          # C_b^{n_b}
     c_ne = earth.mat_ne(states.lat, states.lon)                       # C_e^{n_b}
-    c_eb = np.einsum("nji,njk->nik", c_ne, c_nb)                      # C_b^e
+    c_eb = _mm(_t(c_ne), c_nb)                                        # C_b^e
     w_en = earth.transport_rate_n(states.lat, states.h, states.v_n)
-    w_eb = states.omega_nb_b + np.einsum("nji,nj->ni", c_nb, w_en)     # C_n^b w_en^n
-    x_s = earth.geodetic_to_ecef(states.lat, states.lon, states.h) + c_eb @ r
-    v_e = np.einsum("nji,nj->ni", c_ne, states.v_n) + np.einsum("nij,nj->ni", c_eb,
-                                                                _cross(w_eb, r))
+    w_eb = states.omega_nb_b + rows_times(_t(c_nb), w_en)             # + C_n^b w_en^n
+    x_s = earth.geodetic_to_ecef(states.lat, states.lon, states.h) + rows_times(c_eb, r)
+    v_e = rows_times(_t(c_ne), states.v_n) + rows_times(c_eb, _cross(w_eb, r))
     lat, lon, h = earth.ecef_to_geodetic(x_s)
     c_ne_s = earth.mat_ne(lat, lon)
-    c_nb_s = np.einsum("nij,njk->nik", c_ne_s, c_eb)
+    c_nb_s = _mm(c_ne_s, c_eb)
     # a_n seeds the INS's first mid-interval extrapolation: the centripetal part of the
     # lever arm is added (the angular acceleration is not known from the truth states)
-    a_s = states.a_n + np.einsum("nij,nj->ni", c_nb, _cross(w_eb, _cross(w_eb, r)))
+    a_s = states.a_n + rows_times(c_nb, _cross(w_eb, _cross(w_eb, r)))
     return NavStates(t=np.asarray(states.t, dtype=float), q_nb=mat_to_quat(c_nb_s),
-                     v_n=np.einsum("nij,nj->ni", c_ne_s, v_e), lat=lat, lon=lon, h=h,
+                     v_n=rows_times(c_ne_s, v_e), lat=lat, lon=lon, h=h,
                      omega_nb_b=np.asarray(states.omega_nb_b, dtype=float), a_n=a_s)
 
 
@@ -95,16 +104,15 @@ def imu_point_to_base(states, mount, omega_ib_b, *, earth_rate=True):
     r = np.asarray(mount.lever_arm, dtype=float)
     c_nb = quat_to_mat(np.asarray(states.q_nb, dtype=float))          # C_b^{n_s}
     c_ne = earth.mat_ne(states.lat, states.lon)                       # C_e^{n_s}
-    c_eb = np.einsum("nji,njk->nik", c_ne, c_nb)                      # C_b^e
+    c_eb = _mm(_t(c_ne), c_nb)                                        # C_b^e
     w_ie_e = np.array([0.0, 0.0, earth.OMEGA_IE if earth_rate else 0.0])
-    w_eb = omega_ib_b - np.einsum("nji,j->ni", c_eb, w_ie_e)
-    x_b = earth.geodetic_to_ecef(states.lat, states.lon, states.h) - c_eb @ r
-    v_e = np.einsum("nji,nj->ni", c_ne, states.v_n) - np.einsum("nij,nj->ni", c_eb,
-                                                                _cross(w_eb, r))
+    w_eb = omega_ib_b - rows_times(_t(c_eb), w_ie_e)                  # - C_e^b w_ie^e
+    x_b = earth.geodetic_to_ecef(states.lat, states.lon, states.h) - rows_times(c_eb, r)
+    v_e = rows_times(_t(c_ne), states.v_n) - rows_times(c_eb, _cross(w_eb, r))
     lat, lon, h = earth.ecef_to_geodetic(x_b)
     c_ne_b = earth.mat_ne(lat, lon)
-    return NavStates(t=states.t, q_nb=mat_to_quat(np.einsum("nij,njk->nik", c_ne_b, c_eb)),
-                     v_n=np.einsum("nij,nj->ni", c_ne_b, v_e), lat=lat, lon=lon, h=h,
+    return NavStates(t=states.t, q_nb=mat_to_quat(_mm(c_ne_b, c_eb)),
+                     v_n=rows_times(c_ne_b, v_e), lat=lat, lon=lon, h=h,
                      omega_nb_b=states.omega_nb_b, a_n=states.a_n)
 
 
@@ -172,7 +180,7 @@ class MountedIns:
             return x
         if arr.ndim != 2 or arr.shape[1] != 3:
             return x
-        return arr @ self._c_bs.T
+        return rows_times(self._c_bs, arr)
 
     def feed(self, t, dtheta, dv):
         """:meth:`StrapdownIns.feed` with imu_link increments; base_link states."""

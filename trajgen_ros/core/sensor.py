@@ -53,7 +53,7 @@ from .fields import DEG, Fields
 from .validation import InputError
 
 __all__ = ["ImuMount", "MAX_LEVER_ARM_M", "SensorModel", "angular_acceleration_rfu",
-           "mat_from_rpy", "parse_mount", "sensor_model"]
+           "mat_from_rpy", "parse_mount", "rows_times", "sensor_model"]
 
 #: Largest lever-arm component [m] accepted (a vehicle, not a planet).
 MAX_LEVER_ARM_M = 100.0
@@ -147,6 +147,22 @@ def parse_mount(raw, field="imu_mount"):
                     rpy=tuple(float(x) * DEG for x in rpy))
 
 
+def rows_times(mat, v):
+    """
+    ``mat @ v_i`` for each row ``v_i`` of ``v`` ((N, 3), ``mat`` (3, 3) or (N, 3, 3)) as
+    explicit sums in a fixed order: the result of a row never depends on how many rows come
+    with it (a BLAS or einsum product may round differently for other array sizes, and the
+    output must be the same for every window size).
+    """
+    mat = np.asarray(mat, dtype=float)
+    v = np.asarray(v, dtype=float)
+    out = np.empty(np.broadcast_shapes(v.shape, mat.shape[:-1]))
+    for i in range(3):
+        out[..., i] = (mat[..., i, 0] * v[..., 0] + mat[..., i, 1] * v[..., 1]) \
+            + mat[..., i, 2] * v[..., 2]
+    return out
+
+
 def _cross(a, b):
     """Row-wise cross product of (N, 3) arrays (or a (3,) with an (N, 3))."""
     a, b = np.broadcast_arrays(a, b)
@@ -184,7 +200,7 @@ class SensorModel:
         return 2.0 * bandwidth if self._lever else bandwidth
 
     def _rot(self, v):
-        return v @ self.c.T if self._rotated else v
+        return rows_times(self.c, v) if self._rotated else v
 
     def integrand(self, om, f):
         """

@@ -1,0 +1,112 @@
+"""
+``imu_mount`` through the command line: ``trajgen generate`` records the mount in the bag's
+metadata, ``trajgen ins`` compensates it from there (or from ``--lever-arm`` /
+``--mount-rpy-deg``) so that ``trajgen compare`` sees base_link errors as small as with the IMU
+at base_link, and every bad mount option or scenario field is one error line, exit 2.
+"""
+
+import json
+
+import pytest
+import yaml
+
+from test_cli import assert_one_error, call
+from trajgen_ros.io.bag import read_bag
+
+SCENARIO = {
+    "name": "mounted", "joins": "smooth", "imu_rate_hz": 100, "truth_rate_hz": 10,
+    "initial": {"speed_mps": 15.0},
+    "imu_mount": {"lever_arm_m": [1.2, 0.4, -0.3], "rpy_deg": [0.0, 0.0, 90.0]},
+    "segments": [{"type": "turn", "bank_deg": 25, "roll_rate_dps": 15,
+                  "heading_change_deg": 60}],
+}
+
+
+def write(path, data):
+    path.write_text(yaml.safe_dump(data), encoding="utf-8")
+    return path
+
+
+@pytest.fixture(scope="module")
+def bags(tmp_path_factory):
+    work = tmp_path_factory.mktemp("mount_cli")
+    src = work / "mounted"
+    flat = work / "flat"
+    sc = write(work / "mounted.yaml", SCENARIO)
+    sc0 = write(work / "flat.yaml", {k: v for k, v in SCENARIO.items() if k != "imu_mount"})
+    from trajgen_ros.apps import cli
+    assert cli.main(["generate", str(sc), "-o", str(src), "--ideal"]) == 0
+    assert cli.main(["generate", str(sc0), "-o", str(flat), "--ideal"]) == 0
+    return work, src, flat
+
+
+def _errors(work, capsys, bag, name, *extra):
+    est, js = work / f"ins_{name}", work / f"{name}.json"
+    rc, out, err = call(["ins", bag, "-o", est, "--algorithm", "two_sample", *extra], capsys)
+    assert rc == 0, err
+    rc, _, err = call(["compare", est, "--json", js], capsys)
+    assert rc == 0, err
+    s = json.loads(js.read_text())
+    return out, {k: s[k]["max"] for k in ("attitude_error_rad", "velocity_error_mps",
+                                           "position_error_m")}
+
+
+def test_metadata_records_the_mount(bags):
+    _, src, flat = bags
+    assert read_bag(src).metadata["imu_mount"] == {"lever_arm_m": [1.2, 0.4, -0.3],
+                                                   "rpy_deg": [0.0, 0.0, 90.0]}
+    assert "imu_mount" not in read_bag(flat).metadata
+
+
+def test_ins_compensates_the_bag_mount(bags, capsys):
+    """
+    Base_link errors of ``trajgen ins`` on the mounted bag (compensated from the metadata,
+    then from the options, the same) within 25 % of those on the bag with the IMU at
+    base_link (see ``test_sensor.test_ins_with_compensation_navigates_base_link`` for why
+    25 %); without compensation the position error is of the lever arm's size.
+    """
+    work, src, flat = bags
+    _, e0 = _errors(work, capsys, flat, "flat")
+    out, e1 = _errors(work, capsys, src, "meta")
+    assert "IMU mount from the metadata" in out
+    _, e2 = _errors(work, capsys, src, "opts", "--lever-arm", "1.2", "0.4", "-0.3",
+                    "--mount-rpy-deg", "0", "0", "90")
+    out3, e3 = _errors(work, capsys, src, "none", "--no-mount-compensation")
+    assert "not compensated" in out3
+    print("flat", e0, "compensated", e1, "uncompensated", e3)
+    assert e1 == e2
+    for key in e0:
+        assert e1[key] <= 1.25 * e0[key] + 1e-12
+    assert e3["position_error_m"] > 0.5
+
+
+@pytest.mark.parametrize("extra,field,text", [
+    (["--lever-arm", "0", "0", "1000"], "--lever-arm[2]", "100 m"),
+    (["--mount-rpy-deg", "0", "100", "0"], "--mount-rpy-deg[1]", "pitch"),
+    (["--mount-rpy-deg", "200", "0", "0"], "--mount-rpy-deg[0]", "roll"),
+    (["--lever-arm", "x", "0", "0"], "--lever-arm", "got 'x'"),
+    (["--no-mount-compensation", "--lever-arm", "1", "0", "0"], "--no-mount-compensation",
+     "cannot be combined"),
+])
+def test_bad_mount_options(bags, capsys, tmp_path, extra, field, text):
+    _, src, _ = bags
+    out = tmp_path / "out"
+    rc, _, err = call(["ins", src, "-o", out, *extra], capsys)
+    assert_one_error(rc, err, field, text)
+    assert not out.exists()
+
+
+@pytest.mark.parametrize("mount,argv,field,text", [
+    ({"lever_arm_m": [0, 0, 1e3]}, [], "imu_mount.lever_arm_m[2]", "got 1000"),
+    ({"lever_arm_m": "up"}, [], "imu_mount.lever_arm_m", "3 numbers"),
+    ({"rpy_deg": [0, -91, 0]}, [], "imu_mount.rpy_deg[1]", "got -91"),
+    ({"lever": [0, 0, 1]}, [], "imu_mount.lever", ""),
+    ({"lever_arm_m": [0, 0, 1]}, ["--inversion", "one_plus_previous"], "inversion",
+     "imu_mount"),
+])
+def test_bad_mount_scenario_through_generate(tmp_path, capsys, mount, argv, field, text):
+    sc = write(tmp_path / "bad.yaml", dict(SCENARIO, imu_mount=mount))
+    out = tmp_path / "out"
+    rc, _, err = call(["generate", sc, "-o", out, *argv], capsys)
+    assert_one_error(rc, err, field, text)
+    assert not out.exists()
