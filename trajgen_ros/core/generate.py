@@ -159,7 +159,7 @@ class GenerationStream:
             i = (np.arange(count, dtype=np.int64) * n) // count       # intervals, from 0
             t_mid = (2 * i + 1) / (2.0 * self.imu_rate_hz)
             from .sensor import sensor_model
-            sensor = sensor_model(self.scenario)
+            sensor = sensor_model(self.scenario, self.seed)
             if sensor is None:
                 om, f, _ = self.trajectory.rates_and_force(t_mid)
             else:       # the mounted IMU's rate and force (imu_link)
@@ -181,7 +181,7 @@ class GenerationStream:
         are computed (increments and errors, no truth) only for the state they carry.
         """
         b_len = self.block_samples
-        inc = IncrementStream(self.trajectory, self.imu_rate_hz, self.inversion)
+        inc = IncrementStream(self.trajectory, self.imu_rate_hz, self.inversion, self.seed)
         errors = None
         if self._with_errors:
             errors = self.error_model.stream(dt=self.dt, rng=np.random.default_rng(self.seed))
@@ -374,7 +374,7 @@ def open_stream(scenario, *, inversion="exact", ideal=False, seed=0, imu_rate_hz
         from .errors import parse_error_model
         error_model = parse_error_model(None if ideal else sc.imu_errors, field="imu_errors")
     traj = Trajectory(sc, max_cost_s=max_cost_s)
-    sensor_for(traj, inversion)     # an imu_mount refuses one_plus_previous, before any work
+    sensor_for(traj, inversion, seed)   # a mount or vibration refuses one_plus_previous
     if traj.sample_count(sc.imu_rate_hz) < 2:
         raise InputError("segments", "the scenario is shorter than two IMU samples "
                          f"({traj.duration:.6g} s at {sc.imu_rate_hz:g} Hz)", None, show_value=False)

@@ -167,10 +167,11 @@ def exact_increments_rfu(traj, t_samples, dt, *, points=CHEB_POINTS, wr=CHEB_WR,
     edges = _edges(t_samples, dt, t_start)
     start, length, k, piece = _subintervals_edges(traj, edges)
     bandwidth = np.array([pc.bandwidth() for pc in traj.pieces])
-    if sensor is not None:
-        bandwidth = sensor.bandwidth(bandwidth)
     rate_floor = 8.0 * np.finfo(float).eps * np.array([getattr(pc, "rate_peak", float)()
                                                        for pc in traj.pieces])
+    if sensor is not None:
+        bandwidth = sensor.bandwidth(bandwidth)
+        rate_floor = rate_floor + 8.0 * np.finfo(float).eps * sensor.rate_extra
     r_max = np.minimum(0.5 * CHEB_MAX_CELL, wr / np.maximum(bandwidth, 1e-300))
     # sub-intervals longer than a cell (low rates, fast motion) are cut into equal panels
     n_pan = np.maximum(1, np.ceil(length / (2.0 * r_max[piece]))).astype(int)
@@ -266,7 +267,9 @@ def _cheb_chunk(traj, bandwidth, start, length, k, piece, per_cell, points, out,
     om, f, _ = traj.rates_and_force(tau.ravel(), np.repeat(piece[first], points), local=True,
                                     tau_lo=tau_lo.ravel())
     if sensor is not None:
-        om, f = sensor.integrand(om, f)
+        # global node times t0 + tau + tau_lo (a vibration's phases) in double-double
+        t_hi, t_e = two_sum(np.repeat(t0, points), tau.ravel())
+        om, f = sensor.integrand(om, f, t_hi, t_e + tau_lo.ravel())
     values = np.concatenate([om, f], axis=1).reshape(len(first), points, 6)
     # fit the variation about the middle node: a constant integrand fits with no noise
     ref = values[:, points // 2, :].copy()
@@ -323,7 +326,7 @@ def quadrature_increments_rfu(traj, t_samples, dt, *, n_gl=8, panel_rad=0.5, chu
     def rates_and_force(times, pieces):
         om, f, _ = traj.rates_and_force(times, pieces)
         if sensor is not None:
-            om, f = sensor.integrand(om, f)
+            om, f = sensor.integrand(om, f, times)
         return np.hstack([om, f])
 
     both = interval_integrals(traj, t_samples, dt, rates_and_force, width=6, n_gl=n_gl,
@@ -512,14 +515,16 @@ def increments(traj, t_samples, dt, *, inversion="exact"):
     return rfu_to_flu(th), rfu_to_flu(v)   # MAT_FLU_RFU @ each row
 
 
-def sensor_for(traj, inversion):
-    """The scenario's :class:`.sensor.SensorModel` (None: IMU at base_link); refused with
-    ``one_plus_previous``, which inverts the base_link truth attitude and velocity."""
+def sensor_for(traj, inversion, seed=0):
+    """The scenario's :class:`.sensor.SensorModel` (None: IMU at base_link, no vibration;
+    ``seed``: the random vibration's phases); refused with ``one_plus_previous``, which
+    inverts the base_link truth attitude and velocity."""
     from .sensor import sensor_model
-    sensor = sensor_model(getattr(traj, "scenario", None))
+    sensor = sensor_model(getattr(traj, "scenario", None), seed)
     if sensor is not None and inversion == "one_plus_previous":
         raise InputError("inversion", "one_plus_previous inverts the base_link truth and "
-                         "cannot model an imu_mount; use exact or traditional", inversion)
+                         "cannot model an imu_mount or vibration; use exact or traditional",
+                         inversion)
     return sensor
 
 
@@ -539,16 +544,18 @@ class IncrementStream:
     rate_hz : float
         IMU sample rate [Hz].
     inversion : {"exact", "one_plus_previous", "traditional"}
+    seed : int
+        The run seed (a random vibration's phases, :mod:`.vibration`).
     """
 
-    def __init__(self, traj, rate_hz, inversion="exact"):
+    def __init__(self, traj, rate_hz, inversion="exact", seed=0):
         if inversion not in INVERSIONS:
             raise InputError("inversion", f"must be one of {list(INVERSIONS)}", inversion)
         self.traj = traj
         self.rate_hz = float(rate_hz)
         self.dt = 1.0 / self.rate_hz
         self.inversion = inversion
-        self.sensor = sensor_for(traj, inversion)
+        self.sensor = sensor_for(traj, inversion, seed)
         self._carry = [0.0] * 6
         self._next = 0
 

@@ -62,6 +62,7 @@ class Scenario:
     source: str = ""
     joins: str = "instant"   #: "instant" (rate steps, the paper) | "smooth" (blended)
     imu_mount: object = None  #: core.sensor.ImuMount, or None: the IMU at base_link
+    vibration: object = None  #: raw ``vibration:`` section (validated; core.vibration)
 
     @property
     def known_duration(self):
@@ -114,6 +115,9 @@ def parse_scenario(data, *, name="scenario", source=""):
     joins = f.choice("joins", JOINS, "instant")
     from .sensor import parse_mount
     mount = parse_mount(f.raw("imu_mount", None))
+    from .vibration import check_vibration
+    vib = f.raw("vibration", None)
+    check_vibration(vib)
     segs_raw = f.raw("segments")
     if not isinstance(segs_raw, list) or not segs_raw:
         raise InputError("segments", "must be a non-empty list of segments", segs_raw)
@@ -126,7 +130,7 @@ def parse_scenario(data, *, name="scenario", source=""):
                   imu_rate_hz=imu_rate, truth_rate_hz=truth_rate, gravity_model=grav,
                   earth_rate=earth_rate, body_axes=axes, segments=segs, imu_errors=errs,
                   description=desc, notes=notes, source=source, joins=joins,
-                  imu_mount=mount)
+                  imu_mount=mount, vibration=vib)
     # durations of turn / pitch segments depend on the state; Trajectory checks the total.
     return sc
 

@@ -173,51 +173,149 @@ def _cross(a, b):
     return out
 
 
+def _rotvec_coefficients(x):
+    """``sin x / x``, ``(1 - cos x) / x^2``, ``(x - sin x) / x^3`` without cancellation."""
+    a = np.ones_like(x)
+    b = np.full_like(x, 0.5)
+    c = np.full_like(x, 1.0 / 6.0)
+    small = x < 0.5
+    xs = x[small] ** 2
+    # the three series to x^16 (first neglected term < 2e-19 at x = 0.5)
+    sa, sb, sc = np.zeros_like(xs), np.zeros_like(xs), np.zeros_like(xs)
+    for k in range(8, -1, -1):
+        sa = sa * xs + (-1) ** k / math.factorial(2 * k + 1)
+        sb = sb * xs + (-1) ** k / math.factorial(2 * k + 2)
+        sc = sc * xs + (-1) ** k / math.factorial(2 * k + 3)
+    a[small], b[small], c[small] = sa, sb, sc
+    big = ~small
+    xb = x[big]
+    a[big] = np.sin(xb) / xb
+    b[big] = 2.0 * np.sin(0.5 * xb) ** 2 / xb ** 2
+    c[big] = (xb - np.sin(xb)) / xb ** 3
+    return a, b, c
+
+
 class SensorModel:
     """
-    The sensor integrands of a mounted IMU (module docstring, S1-S4), internal RFU labels.
+    The sensor integrands of a mounted, possibly vibrating IMU (module docstring, S1-S6;
+    :mod:`.vibration`, V1-V2), internal RFU labels.
+
+    With vibration the lever arm ``r(t)`` and the rotation ``C_b^s(t)`` vary: (S1) becomes
+    ``omega_is^s = C_b^s omega_ib^b + omega_bs^s`` and (S2) gains ``2 omega x r' + r''``
+    (the rotating-frame theorem with ``r`` moving in b):
+
+        f^s = C_b^s (f^b + alpha x r + omega x (omega x r) + 2 omega x r' + r'')       (S5)
+
+    For the increments, ``alpha`` is integrated by parts,
+    ``int C (alpha x r) = [C (omega x r)] - int (C' (omega x r) + C (omega x r'))`` with
+    ``C' = -[omega_bs^s x] C``, so the smooth integrand is
+
+        g^s = C (f^b + omega x (omega x r) + omega x r' + r'') + omega_bs^s x C (omega x r)   (S6)
+
+    and the boundary term is (S4), ``C (omega x r)`` at the interval's ends.
 
     Parameters
     ----------
-    mount : ImuMount
+    mount : ImuMount or None
+    vibration : Vibration or None
     """
 
-    def __init__(self, mount):
+    def __init__(self, mount, vibration=None):
+        if mount is None:
+            mount = ImuMount(lever_arm=(0.0, 0.0, 0.0), rpy=(0.0, 0.0, 0.0))
         self.mount = mount
+        self.vibration = vibration if vibration is not None and len(vibration.omega) else None
         #: lever arm, RFU [m]
         self.r = MAT_RFU_FLU @ np.asarray(mount.lever_arm, dtype=float)
         #: C_b^s with both sides in RFU labels: rfu_to_flu of its output is imu_link
         self.c = MAT_RFU_FLU @ mount.mat_sb @ MAT_FLU_RFU
         self._rotated = bool(any(mount.rpy))
-        self._lever = bool(np.any(self.r))
+        vib = self.vibration
+        self._lever = bool(np.any(self.r)) or (vib is not None and vib.linear)
+        self._moving = vib is not None
+        #: peak of the vibration's own angular rate [rad/s] (rounding floor of the rates)
+        self.rate_extra = 0.0 if vib is None else float(np.sum(
+            (vib.amplitude * vib.omega)[vib.kind == 1]))
 
     def bandwidth(self, bandwidth):
         """
         Cell bandwidth [rad/s] of the sensor integrands from the pieces' (array): the
         centripetal term ``omega x (omega x r)`` is a product of rates, so its frequencies
-        reach twice theirs.
+        reach twice theirs; products with the vibration's rotation and lever arm add its
+        frequencies (and the rotation's harmonics, small: the cells refine where needed).
         """
-        return 2.0 * bandwidth if self._lever else bandwidth
+        out = 2.0 * bandwidth if self._lever else bandwidth
+        if self._moving:
+            out = out + 4.0 * self.vibration.max_omega
+        return out
 
-    def _rot(self, v):
-        return rows_times(self.c, v) if self._rotated else v
-
-    def integrand(self, om, f):
+    def motion(self, t_hi, t_lo=None):
         """
-        The smooth integrands (S1, S3) from ``omega_ib^b``, ``f^b`` (RFU, (M, 3)).
+        ``C_b^s`` ((N, 3, 3) or (3, 3)), ``r``, ``r'``, ``r''`` (RFU [m], [m/s], [m/s^2]) and
+        ``omega_bs^s`` (RFU labels [rad/s], None without vibration) at times ``t_hi + t_lo``.
+        """
+        if not self._moving:
+            return self.c, self.r, None, None, None
+        d, d1, d2, th, th1 = self.vibration.evaluate(t_hi, t_lo)
+        c_bm = self.mount.mat_sb                     # C_b^m (FLU)
+        c_mb = self.mount.mat_bs
+        r = rows_times(MAT_RFU_FLU, np.asarray(self.mount.lever_arm) + rows_times(c_mb, d))
+        rd = rows_times(MAT_RFU_FLU, rows_times(c_mb, d1))
+        rdd = rows_times(MAT_RFU_FLU, rows_times(c_mb, d2))
+        x = np.sqrt(np.sum(th * th, axis=1))
+        a, b, c = _rotvec_coefficients(x)
+        # omega_ms^s = J_r(theta) theta'  (V2)
+        w = th1 - b[:, None] * _cross(th, th1) + c[:, None] * _cross(th, _cross(th, th1))
+        # C_m^s = exp([theta x])^T: its columns are exp(-[theta x]) applied to the unit
+        # vectors, (V1) Rodrigues
+        eye = np.eye(3)
+        cols = []
+        for j in range(3):
+            e = np.broadcast_to(eye[j], th.shape)
+            u = _cross(th, e)
+            cols.append(e - a[:, None] * u + b[:, None] * _cross(th, u))
+        c_ms = np.stack(cols, axis=-1)               # (N, 3, 3), FLU
+        c_bs_flu = np.empty_like(c_ms)
+        for j in range(3):
+            c_bs_flu[:, :, j] = rows_times(c_ms, np.broadcast_to(c_bm[:, j], th.shape))
+        # RFU labels: P C P^T with P = MAT_RFU_FLU, a permutation with a sign
+        c_rfu = np.empty_like(c_bs_flu)
+        for j in range(3):
+            col = rows_times(c_bs_flu, np.broadcast_to(MAT_FLU_RFU[:, j], th.shape))
+            c_rfu[:, :, j] = rows_times(MAT_RFU_FLU, col)
+        return c_rfu, r, rd, rdd, rows_times(MAT_RFU_FLU, w)
+
+    def _apply(self, c, v):
+        if c is self.c:
+            return rows_times(c, v) if self._rotated else v
+        return rows_times(c, v)
+
+    def integrand(self, om, f, t_hi=None, t_lo=None):
+        """
+        The smooth integrands (S1, S3 / S6) from ``omega_ib^b``, ``f^b`` (RFU, (M, 3)) at
+        times ``t_hi + t_lo`` [s from the scenario start] (used with vibration only).
 
         Returns
         -------
         (M, 3), (M, 3)
             Gyro rate and the smooth part of the specific force, sensor axes (RFU labels).
         """
+        c, r, rd, rdd, w = self.motion(t_hi, t_lo)
         if self._lever:
-            f = f + _cross(om, _cross(om, self.r))
-        return self._rot(om), self._rot(f)
+            f = f + _cross(om, _cross(om, r))
+        if rd is not None:
+            f = f + _cross(om, rd) + rdd
+        gyro, acc = self._apply(c, om), self._apply(c, f)
+        if w is not None:
+            gyro = gyro + w
+            if self._lever:
+                acc = acc + _cross(w, self._apply(c, _cross(om, r)))
+        return gyro, acc
 
-    def boundary(self, om):
+    def boundary(self, om, t=None):
         """The boundary term (S4) ``C_b^s (omega_ib^b x r)`` [m/s] at each row, (M, 3)."""
-        return self._rot(_cross(om, self.r))
+        c, r, _, _, _ = self.motion(t)
+        return self._apply(c, _cross(om, r))
 
     def boundary_increments(self, traj, edges):
         """
@@ -227,35 +325,50 @@ class SensorModel:
         """
         if not self._lever:
             return np.zeros((len(edges) - 1, 3))
-        om, _, _ = traj.rates_and_force(np.asarray(edges, dtype=float))
-        b = self.boundary(om)
+        edges = np.asarray(edges, dtype=float)
+        om, _, _ = traj.rates_and_force(edges)
+        b = self.boundary(om, edges)
         return b[1:] - b[:-1]
 
     def rates_and_force(self, traj, t, piece=None):
         """
-        Pointwise ideal gyro rate and specific force of the mounted IMU (S1, S2), RFU labels.
-
-        ``alpha_ib^b`` from :func:`angular_acceleration_rfu`.
+        Pointwise ideal gyro rate and specific force of the mounted IMU (S1, S2 / S5), RFU
+        labels.  ``alpha_ib^b`` from :func:`angular_acceleration_rfu`.
 
         Returns
         -------
         (N, 3), (N, 3)
             [rad/s], [m/s^2].
         """
+        t = np.atleast_1d(np.asarray(t, dtype=float))
         om, f, _ = traj.rates_and_force(t, piece)
+        c, r, rd, rdd, w = self.motion(t)
         if self._lever:
             alpha = angular_acceleration_rfu(traj, t, piece)
-            f = f + _cross(alpha, self.r) + _cross(om, _cross(om, self.r))
-        return self._rot(om), self._rot(f)
+            f = f + _cross(alpha, r) + _cross(om, _cross(om, r))
+        if rd is not None:
+            f = f + 2.0 * _cross(om, rd) + rdd
+        gyro, acc = self._apply(c, om), self._apply(c, f)
+        if w is not None:
+            gyro = gyro + w
+        return gyro, acc
 
 
-def sensor_model(scenario):
-    """The :class:`SensorModel` of a scenario, or None for an IMU at base_link in its axes
-    (then nothing in the increment pipeline changes, bit for bit)."""
+def sensor_model(scenario, seed=0):
+    """The :class:`SensorModel` of a scenario (its ``imu_mount`` and ``vibration``, the
+    random part's phases from ``seed``), or None for an IMU at base_link in its axes that
+    does not vibrate (then nothing in the increment pipeline changes, bit for bit)."""
     mount = getattr(scenario, "imu_mount", None)
-    if mount is None or mount.is_identity:
+    raw_vib = getattr(scenario, "vibration", None)
+    vib = None
+    if raw_vib is not None:
+        from .vibration import parse_vibration
+        vib = parse_vibration(raw_vib, seed=seed)
+        if not len(vib.omega):
+            vib = None
+    if (mount is None or mount.is_identity) and vib is None:
         return None
-    return SensorModel(mount)
+    return SensorModel(mount, vib)
 
 
 #: Chebyshev points of the cell :func:`angular_acceleration_rfu` differentiates.

@@ -287,10 +287,12 @@ def encode_metadata(origin, *, start_time=0.0, imu_dt=None, frames=Frames(), sce
 def _generated_metadata(scenario, origin, trajectory, *, imu_dt, seed, inversion, error_model,
                         start_time, frames):
     """The ``/trajgen/metadata`` topic of a generation run (one message); ``imu_mount``
-    (lever arm [m], rpy [deg], :meth:`~trajgen_ros.core.sensor.ImuMount.to_dict`) only when the
-    scenario has one."""
+    (lever arm [m], rpy [deg], :meth:`~trajgen_ros.core.sensor.ImuMount.to_dict`) and
+    ``vibration`` (the scenario's section) only when the scenario has them."""
     mount = getattr(scenario, "imu_mount", None)
     more = {} if mount is None else {"imu_mount": mount.to_dict()}
+    if getattr(scenario, "vibration", None) is not None:
+        more["vibration"] = scenario.vibration       # the section as given (JSON-safe YAML)
     return encode_metadata(
         origin, start_time=start_time, imu_dt=imu_dt, frames=frames, scenario=scenario.name,
         seed=seed, inversion=inversion,

@@ -1,0 +1,206 @@
+"""
+Vibration of the IMU on its mount (``vibration:``, :mod:`trajgen_ros.core.vibration`).
+
+- Kinematics: the sensor rate omega_ms^s of the rotation-vector vibration (V2) is the
+  derivative of its closed-form attitude (8th-order difference of the quaternion, here).
+- Exactness: the increments of a vibrating, mounted IMU (linear and angular lines, lever
+  arm, rotation, on a turning flight) equal double-double Gauss-Legendre quadrature of the
+  pointwise specific force (S5, alpha x r and 2 omega x r' + r'' written out) -- the
+  integration by parts (S6 + S4) is not used by the reference.
+- Coning from vibration: angular vibration about two axes, 90 deg apart, on a stationary
+  base is classical coning; single_sample (and two_sample) drift as ``core.coning`` predicts,
+  within 3 %.
+- The truth stays base_link; window-size invariance; bad input is one line.
+"""
+
+import math
+
+import numpy as np
+import pytest
+
+from trajgen_ros.core import coning, imu, sensor
+from trajgen_ros.core.ddouble import two_sum
+from trajgen_ros.core.generate import collect, generate, open_stream
+from trajgen_ros.core.rotation import (quat_conj, quat_from_rotvec, quat_multiply,
+                                       quat_to_mat, quat_to_rotvec)
+from trajgen_ros.core.samples import NavStates
+from trajgen_ros.core.scenario import parse_scenario
+from trajgen_ros.core.strapdown import run_ins
+from trajgen_ros.core.trajectory import Trajectory, rfu_to_flu
+from trajgen_ros.core.validation import InputError
+
+DEG = math.pi / 180
+
+
+def cone_vibration(amplitude_deg, f_hz):
+    return {"sinusoidal": [
+        {"axis": "x", "kind": "angular", "frequency_hz": f_hz, "amplitude_deg": amplitude_deg,
+         "phase_deg": 90.0},
+        {"axis": "y", "kind": "angular", "frequency_hz": f_hz, "amplitude_deg": amplitude_deg}]}
+
+
+MIXED = {"sinusoidal": [
+    {"axis": "x", "kind": "angular", "frequency_hz": 7.0, "amplitude_deg": 0.5, "phase_deg": 30},
+    {"axis": "z", "kind": "angular", "frequency_hz": 3.1, "amplitude_rad": 0.004},
+    {"axis": "y", "kind": "linear", "frequency_hz": 11.0, "amplitude_m": 2e-4, "phase_deg": -45},
+    {"axis": "z", "kind": "linear", "frequency_hz": 4.0, "amplitude_m": 1e-3}]}
+FLIGHT = {"joins": "smooth", "imu_rate_hz": 100, "initial": {"speed_mps": 20.0},
+          "imu_mount": {"lever_arm_m": [0.6, 0.2, -0.4], "rpy_deg": [5.0, 10.0, -30.0]},
+          "vibration": MIXED,
+          "segments": [{"type": "turn", "bank_deg": 30, "roll_rate_dps": 15,
+                        "heading_change_deg": 40}]}
+
+
+def test_vibration_rate_is_the_derivative_of_its_attitude():
+    """omega_ms^s (V2) against an 8th-order central difference of q(theta(t)):
+    ``omega = 2 Im(q^* q')``, within 1e-11 of the peak rate."""
+    from trajgen_ros.core.vibration import parse_vibration
+    v = parse_vibration({"sinusoidal": MIXED["sinusoidal"][:2] + [
+        {"axis": "y", "kind": "angular", "frequency_hz": 2.0, "amplitude_deg": 8.0}]})
+    model = sensor.SensorModel(None, v)
+    t = np.linspace(0.3, 2.7, 97)
+    _, _, _, _, w_rfu = model.motion(t)
+    w = rfu_to_flu(w_rfu)
+    fd = np.array([1 / 280, -4 / 105, 1 / 5, -4 / 5, 0.0, 4 / 5, -1 / 5, 4 / 105, -1 / 280])
+    h = 1e-3
+    qs = []
+    for j in range(-4, 5):
+        th = v.evaluate(t + j * h)[3]
+        qs.append(quat_from_rotvec(th))
+    q0 = qs[4]
+    dq = np.einsum("j,jni->ni", fd, np.stack([q * np.sign(np.sum(q * q0, axis=1))[:, None]
+                                              for q in qs])) / h
+    want = 2.0 * quat_multiply(quat_conj(q0), dq)[:, :3]
+    err = np.abs(w - want).max() / np.abs(want).max()
+    print("omega_ms^s vs difference of the attitude", err)
+    assert err < 1e-11
+
+
+def dd_pointwise_reference(traj, model, t_prev, t, n_gl=24):
+    """GL quadrature (n_gl nodes per interval, node times in double-double, sum in long
+    double) of the pointwise mounted, vibrating specific force and rate (S5)."""
+    x, w = np.polynomial.legendre.leggauss(n_gl)
+    rad = 0.5 * (t - t_prev)
+    mid, mid_lo = two_sum(t_prev, rad)
+    nodes, lo = two_sum(mid[:, None], rad[:, None] * x[None, :])
+    nodes = nodes + (lo + mid_lo[:, None])     # node times to double (the vibration phases
+    # then carry the node's rounding, ~1e-16 s x omega: below the tolerance)
+    om, f = model.rates_and_force(traj, nodes.ravel())
+    v = np.hstack([om, f]).reshape(len(t), n_gl, 6).astype(np.longdouble)
+    out = (rad[:, None, None].astype(np.longdouble) * w[None, :, None] * v).sum(axis=1)
+    out = out.astype(float)
+    return out[:, :3], out[:, 3:]
+
+
+def test_vibrating_mounted_increments_equal_quadrature_of_the_pointwise_model():
+    """
+    Exact increments (S6 + S4 on Chebyshev cells) against GL quadrature of the pointwise
+    (S5) model, inside the piece: within 5e-13 of full scale (alpha's Chebyshev derivative,
+    ~2e-13 of |alpha|, times |r|, dominates the reference's error); the vibration's
+    contribution is far above it.
+    """
+    sc = parse_scenario(FLIGHT)
+    traj = Trajectory(sc)
+    model = sensor.sensor_model(sc)
+    t_all = traj.sample_times(100, include_zero=False)
+    th, dv = imu.exact_increments_rfu(traj, t_all, 0.01, sensor=model)
+    d = np.min(np.abs(t_all[:, None] - 0.005 - traj.breakpoints[None, :]), axis=1)
+    inside = np.flatnonzero(d > 0.06)[1:]
+    ref = dd_pointwise_reference(traj, model, t_all[inside - 1], t_all[inside])
+    still = sensor.SensorModel(sc.imu_mount)
+    th0, dv0 = imu.exact_increments_rfu(traj, t_all, 0.01, sensor=still)
+    for got, want, without in zip((th[inside], dv[inside]), ref, (th0[inside], dv0[inside])):
+        scale = np.linalg.norm(want, axis=1).max()
+        err = np.abs(got - want).max() / scale
+        vib = np.abs(got - without).max() / scale
+        print("vibrating increments vs pointwise quadrature", err, "vibration part", vib)
+        assert err <= 5e-13
+        assert vib > 1e-3
+
+
+def _coning_run(algorithm, amplitude_deg, f_hz, rate_hz=100.0, duration_s=20.0):
+    sc = parse_scenario({"imu_rate_hz": rate_hz, "earth_rate": False,
+                         "vibration": cone_vibration(amplitude_deg, f_hz),
+                         "segments": [{"type": "hold", "duration_s": duration_s}]})
+    g = generate(sc, ideal=True)
+    alpha, w = amplitude_deg * DEG, 2.0 * math.pi * f_hz
+
+    def q_truth(t):      # the sensor's attitude: base_link's (truth) times the cone's
+        th = alpha * np.stack([np.cos(w * t), np.sin(w * t), np.zeros_like(t)], axis=1)
+        return quat_multiply(g.trajectory.states(t).q_nb, quat_from_rotvec(th))
+
+    t0 = np.zeros(1)
+    tr0 = g.trajectory.states(t0)
+    init = NavStates(t=t0, q_nb=q_truth(t0), v_n=tr0.v_n, lat=tr0.lat, lon=tr0.lon, h=tr0.h)
+    st = run_ins(g.imu, initial=init, algorithm=algorithm, earth_rate=False).states
+    e = quat_to_rotvec(quat_multiply(st.q_nb, quat_conj(q_truth(st.t))))
+    axis = quat_to_mat(tr0.q_nb)[0] @ np.array([0.0, 0.0, 1.0])   # mount z = the cone axis
+    slope = np.polyfit(st.t[2:], e[2:] @ axis, 1)[0]
+    return slope, coning.coning_drift_o2(algorithm, alpha, w, 1.0 / rate_hz), g
+
+
+@pytest.mark.parametrize("algorithm,amplitude_deg,f_hz", [
+    ("single_sample", 1.0, 5.0), ("single_sample", 0.5, 12.0), ("two_sample", 1.0, 5.0)])
+def test_two_axis_angular_vibration_is_coning_with_the_predicted_drift(algorithm, amplitude_deg,
+                                                                       f_hz):
+    """
+    A stationary base, angular vibration about x and y of equal amplitude and frequency,
+    90 deg apart: the attitude error of the INS about the cone axis (the mount's z) grows at
+    the drift ``coning.coning_drift_o2`` predicts, within 3 % (measured within 0.02 %:
+    the O(alpha^4) terms are ~alpha^2 ~ 3e-4 relative).
+    """
+    slope, theory, g = _coning_run(algorithm, amplitude_deg, f_hz)
+    print(algorithm, amplitude_deg, f_hz, "measured drift", slope, "theory", theory)
+    assert slope == pytest.approx(theory, rel=0.03)
+    # the truth is base_link's, at rest: vibration is a sensor effect only
+    assert np.abs(g.truth.v_n).max() == 0.0
+
+
+def test_vibration_windows_invariant_and_absent_is_bit_identical():
+    sc = parse_scenario(FLIGHT)
+    a = collect(open_stream(sc, seed=4), window_s=None)
+    b = collect(open_stream(sc, seed=4), window_s=0.77)
+    assert np.array_equal(a.imu.dv, b.imu.dv) and np.array_equal(a.imu.dtheta, b.imu.dtheta)
+    plain = dict(FLIGHT)
+    plain.pop("vibration")
+    c = generate(parse_scenario(plain), seed=4)
+    d = generate(parse_scenario(dict(plain, vibration={"sinusoidal": []})), seed=4)
+    assert np.array_equal(c.imu.dv, d.imu.dv) and np.array_equal(c.imu.dtheta, d.imu.dtheta)
+    # the truth topics stay base_link's
+    assert np.array_equal(a.truth.q_nb, c.truth.q_nb) and np.array_equal(a.truth.v_n, c.truth.v_n)
+
+
+BAD = [
+    ({"sinusoidal": {}}, "vibration.sinusoidal", "list"),
+    ({"sinusoidal": [{"axis": "w", "kind": "linear", "frequency_hz": 1, "amplitude_m": 1e-3}]},
+     "vibration.sinusoidal[0].axis", "one of"),
+    ({"sinusoidal": [{"axis": "x", "kind": "spin", "frequency_hz": 1, "amplitude_m": 1e-3}]},
+     "vibration.sinusoidal[0].kind", "one of"),
+    ({"sinusoidal": [{"axis": "x", "kind": "linear", "frequency_hz": 0, "amplitude_m": 1e-3}]},
+     "vibration.sinusoidal[0].frequency_hz", ""),
+    ({"sinusoidal": [{"axis": "x", "kind": "linear", "frequency_hz": 1, "amplitude_m": 1.0}]},
+     "vibration.sinusoidal[0].amplitude_m", ""),
+    ({"sinusoidal": [{"axis": "x", "kind": "angular", "frequency_hz": 1}]},
+     "vibration.sinusoidal[0]", "amplitude_deg"),
+    ({"sinusoidal": [{"axis": "x", "kind": "angular", "frequency_hz": 1, "amplitude_deg": 20}]},
+     "vibration.sinusoidal[0].amplitude_deg", ""),
+    ({"sinusoidal": [{"axis": "x", "kind": "linear", "frequency_hz": 1, "amplitude_m": 1e-3,
+                      "phase": 3}]}, "vibration.sinusoidal[0].phase", ""),
+    ({"shake": []}, "vibration.shake", ""),
+]
+
+
+@pytest.mark.parametrize("raw,field,text", BAD)
+def test_bad_vibration_is_one_line(raw, field, text):
+    with pytest.raises(InputError) as exc:
+        parse_scenario(dict(FLIGHT, vibration=raw))
+    msg = str(exc.value)
+    assert exc.value.field == field, msg
+    assert "\n" not in msg and text in msg
+
+
+def test_one_plus_previous_refuses_vibration():
+    sc = {"segments": [{"type": "hold", "duration_s": 1.0}], "vibration": cone_vibration(1, 5)}
+    with pytest.raises(InputError) as exc:
+        open_stream(parse_scenario(sc), inversion="one_plus_previous")
+    assert exc.value.field == "inversion"
