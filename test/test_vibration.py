@@ -204,3 +204,110 @@ def test_one_plus_previous_refuses_vibration():
     with pytest.raises(InputError) as exc:
         open_stream(parse_scenario(sc), inversion="one_plus_previous")
     assert exc.value.field == "inversion"
+
+
+# --------------------------------------------------------------------- band-limited random
+
+RANDOM = {"f_lo_hz": 10.0, "f_hi_hz": 40.0, "resolution_hz": 0.01,
+          "linear_psd_g2_hz": [0.0, 0.0, 2e-4], "angular_psd_rad2_s2_hz": [1e-5, 0.0, 0.0]}
+
+
+def test_random_vibration_psd_matches_the_configured_psd():
+    """
+    The realization's acceleration (z) and angular rate (x, the rotation-vector rate),
+    sampled at 100 Hz over one period of the multisine (1 / df = 100 s), Welch with K = 100
+    non-overlapping Hann segments of 1 s: each PSD bin estimate is S chi^2_{2K} / (2K)
+    (about 100 random-phase lines per bin, so a segment's periodogram is exponential),
+    relative spread 1 / sqrt(K) = 10 %.  Every bin inside the band (its two edge bins aside, Hann leakage) within 4
+    sigma; the band mean within 3 sigma / sqrt(bins); out of band, below 1e-3 of S.
+    """
+    from scipy.signal import welch
+    from trajgen_ros.core.vibration import G0, parse_vibration
+    v = parse_vibration({"random": RANDOM}, seed=11)
+    fs, dur, seg = 100.0, 100.0, 100
+    t = np.arange(int(dur * fs)) / fs
+    _, _, acc, _, rate = v.evaluate(t)
+    k = int(dur * fs) // seg
+    for x, s_cfg, what in ((acc[:, 2] / G0, RANDOM["linear_psd_g2_hz"][2], "g^2/Hz"),
+                           (rate[:, 0], RANDOM["angular_psd_rad2_s2_hz"][0], "(rad/s)^2/Hz")):
+        f, p = welch(x, fs=fs, window="hann", nperseg=seg, noverlap=0, detrend=False)
+        inside = (f >= RANDOM["f_lo_hz"] + 2.0) & (f <= RANDOM["f_hi_hz"] - 2.0)
+        outside = (f < RANDOM["f_lo_hz"] - 2.0) | (f > RANDOM["f_hi_hz"] + 2.0)
+        rel = p[inside] / s_cfg - 1.0
+        sigma = 1.0 / math.sqrt(k)
+        print(what, "bins", int(inside.sum()), "worst", np.abs(rel).max(), "mean", rel.mean(),
+              "sigma", sigma)
+        assert np.abs(rel).max() <= 4.0 * sigma
+        assert abs(rel.mean()) <= 3.0 * sigma / math.sqrt(inside.sum())
+        assert p[outside].max() <= 1e-3 * s_cfg
+    # the other axes are still
+    assert np.abs(acc[:, :2]).max() == 0.0 and np.abs(rate[:, 1:]).max() == 0.0
+
+
+def test_random_vibration_seeding():
+    """Phases from the run seed on their own stream: the same seed, the same lines; another
+    seed, other phases; the IMU error draws are those of the run without vibration (white
+    noise only: out - ideal equal bit for bit)."""
+    from trajgen_ros.core.vibration import parse_vibration
+    a, b = parse_vibration({"random": RANDOM}, seed=3), parse_vibration({"random": RANDOM}, seed=3)
+    c = parse_vibration({"random": RANDOM}, seed=4)
+    assert np.array_equal(a.phase, b.phase) and not np.array_equal(a.phase, c.phase)
+    assert np.array_equal(a.amplitude, c.amplitude)
+    errors = {"gyro": {"arw_deg_rth": 0.1}, "accel": {"vrw_ug_rthz": 100.0}}
+    small = dict(RANDOM, resolution_hz=1.0)
+    base = {"imu_rate_hz": 100, "imu_errors": errors,
+            "segments": [{"type": "hold", "duration_s": 2.0}]}
+    g0 = generate(parse_scenario(base), seed=9)
+    g1 = generate(parse_scenario(dict(base, vibration={"random": small})), seed=9)
+    assert not np.array_equal(g0.imu.dv, g1.imu.dv)
+    for out0, ideal0, out1, ideal1 in ((g0.imu.dv, g0.ideal_imu.dv, g1.imu.dv, g1.ideal_imu.dv),
+                                       (g0.imu.dtheta, g0.ideal_imu.dtheta, g1.imu.dtheta,
+                                        g1.ideal_imu.dtheta)):
+        noise0, noise1 = out0 - ideal0, out1 - ideal1
+        # the same draws: equal up to the rounding of adding them to other ideal values
+        # (other draws would differ by the noise itself, ~1e-4 of it here)
+        tol = 4 * np.finfo(float).eps * max(np.abs(out0).max(), np.abs(out1).max())
+        assert np.abs(noise0 - noise1).max() <= tol
+        assert np.abs(noise0).max() > 1e6 * tol
+    # window-size invariance with the random part (exact increments of the realization)
+    sc = parse_scenario(dict(base, vibration={"random": small}))
+    x = collect(open_stream(sc, seed=9), window_s=None)
+    y = collect(open_stream(sc, seed=9), window_s=0.3)
+    assert np.array_equal(x.imu.dv, y.imu.dv)
+
+
+def test_random_vibration_increments_are_exact_for_the_realization():
+    """The random part is a sum of sinusoids: its increments equal the pointwise-model
+    quadrature as the sinusoidal part's do (within 5e-13 of full scale)."""
+    sc = parse_scenario({"imu_rate_hz": 100, "earth_rate": True,
+                         "imu_mount": {"lever_arm_m": [0.3, 0.0, 0.1]},
+                         "vibration": {"random": dict(RANDOM, resolution_hz=0.5)},
+                         "segments": [{"type": "hold", "duration_s": 1.0}]})
+    traj = Trajectory(sc)
+    model = sensor.sensor_model(sc, seed=2)
+    t = traj.sample_times(100, include_zero=False)
+    th, dv = imu.exact_increments_rfu(traj, t, 0.01, sensor=model)
+    ref = dd_pointwise_reference(traj, model, t[:-1], t[1:])
+    for got, want in zip((th[1:], dv[1:]), ref):
+        err = np.abs(got - want).max() / np.linalg.norm(want, axis=1).max()
+        print("random vibration increments vs quadrature", err)
+        assert err <= 5e-13
+
+
+BAD_RANDOM = [
+    ({"f_lo_hz": 10.0}, "vibration.random.f_hi_hz", "required"),
+    ({"f_lo_hz": 10.0, "f_hi_hz": 5.0}, "vibration.random.f_hi_hz", "above"),
+    ({"f_lo_hz": 1.0, "f_hi_hz": 5.0, "linear_psd_g2_hz": [0, -1, 0]},
+     "vibration.random.linear_psd_g2_hz[1]", ""),
+    ({"f_lo_hz": 1.0, "f_hi_hz": 500.0, "resolution_hz": 0.001,
+      "linear_psd_g2_hz": [1e-4, 1e-4, 1e-4]}, "vibration.random.resolution_hz", "lines"),
+    ({"f_lo_hz": 1.0, "f_hi_hz": 5.0, "psd": 1}, "vibration.random.psd", ""),
+]
+
+
+@pytest.mark.parametrize("raw,field,text", BAD_RANDOM)
+def test_bad_random_vibration_is_one_line(raw, field, text):
+    with pytest.raises(InputError) as exc:
+        parse_scenario(dict(FLIGHT, vibration={"random": raw}))
+    assert exc.value.field == field, str(exc.value)
+    assert "\n" not in str(exc.value) and text in str(exc.value)

@@ -91,7 +91,7 @@ class Vibration:
         """True when any line is linear."""
         return bool(np.any(self.kind == 0))
 
-    def evaluate(self, t_hi, t_lo=None, *, chunk=4096):
+    def evaluate(self, t_hi, t_lo=None, *, chunk=1 << 20):
         """
         Displacement and rotation vector with their derivatives at times ``t_hi + t_lo``
         [s] from the scenario start, phases in double-double.
@@ -101,25 +101,32 @@ class Vibration:
         d, d1, d2 : (N, 3) displacement [m], velocity [m/s], acceleration [m/s^2] (m axes)
         th, th1 : (N, 3) rotation vector [rad] and its rate [rad/s] (m axes)
         """
-        t_hi = np.asarray(t_hi, dtype=float)
+        t_hi = np.atleast_1d(np.asarray(t_hi, dtype=float))
         t_lo = np.zeros_like(t_hi) if t_lo is None else np.asarray(t_lo, dtype=float)
         n = len(t_hi)
         out = [np.zeros((n, 3)) for _ in range(5)]
-        for kind, names in ((0, (0, 1, 2)), (1, (3, 4))):
-            for ax in range(3):
-                sel = np.flatnonzero((self.kind == kind) & (self.axis == ax))
-                for c0 in range(0, len(sel), chunk):
-                    lines = sel[c0:c0 + chunk]
+        # rows at a time so that rows x lines stays near ``chunk`` (memory); each row's sum
+        # runs over its lines in the same order whatever the rows with it (the line sums
+        # are explicit, not a BLAS product), so a value does not depend on the batch
+        rows = max(1, chunk // max(1, len(self.omega)))
+        for r0 in range(0, n, rows):
+            sl = slice(r0, r0 + rows)
+            th, tl = t_hi[sl, None], t_lo[sl, None]
+            for kind, names in ((0, (0, 1, 2)), (1, (3, 4))):
+                for ax in range(3):
+                    lines = np.flatnonzero((self.kind == kind) & (self.axis == ax))
+                    if not len(lines):
+                        continue
                     a, w, ph = self.amplitude[lines], self.omega[lines], self.phase[lines]
-                    hi, lo = two_prod(w[None, :], t_hi[:, None])
+                    hi, lo = two_prod(w[None, :], th)
                     hi, e = two_sum(hi, ph[None, :])
-                    lo = lo + e + w[None, :] * t_lo[:, None]
+                    lo = lo + e + w[None, :] * tl
                     s, c = np.sin(hi), np.cos(hi)
                     sn, cs = s + lo * c, c - lo * s
-                    out[names[0]][:, ax] += sn @ a
-                    out[names[1]][:, ax] += cs @ (a * w)
+                    out[names[0]][sl, ax] = np.sum(sn * a, axis=1)
+                    out[names[1]][sl, ax] = np.sum(cs * (a * w), axis=1)
                     if kind == 0:
-                        out[names[2]][:, ax] -= sn @ (a * w * w)
+                        out[names[2]][sl, ax] = -np.sum(sn * (a * w * w), axis=1)
         return tuple(out)
 
 
