@@ -311,3 +311,16 @@ def test_bad_random_vibration_is_one_line(raw, field, text):
         parse_scenario(dict(FLIGHT, vibration={"random": raw}))
     assert exc.value.field == field, str(exc.value)
     assert "\n" not in str(exc.value) and text in str(exc.value)
+
+
+def test_costly_vibration_is_refused_before_the_work():
+    """A random vibration whose exact increments would take too long is one line naming
+    ``vibration`` and the estimate, before any increment is computed."""
+    sc = parse_scenario({"imu_rate_hz": 100,
+                         "vibration": {"random": dict(RANDOM, resolution_hz=0.01)},
+                         "segments": [{"type": "hold", "duration_s": 600.0}]})
+    with pytest.raises(InputError) as exc:
+        open_stream(sc, max_cost_s=120.0)
+    assert exc.value.field == "vibration" and "max_cost_s" in str(exc.value)
+    assert "\n" not in str(exc.value)
+    open_stream(sc, max_cost_s=None)      # no limit: accepted (not run here)

@@ -374,7 +374,19 @@ def open_stream(scenario, *, inversion="exact", ideal=False, seed=0, imu_rate_hz
         from .errors import parse_error_model
         error_model = parse_error_model(None if ideal else sc.imu_errors, field="imu_errors")
     traj = Trajectory(sc, max_cost_s=max_cost_s)
-    sensor_for(traj, inversion, seed)   # a mount or vibration refuses one_plus_previous
+    sensor = sensor_for(traj, inversion, seed)   # a mount or vibration: not one_plus_previous
+    if max_cost_s is not None and sensor is not None:
+        from .imu import CHEB_MAX_CELL, CHEB_POINTS, CHEB_WR
+        from .sensor import vibration_cost_s
+        cost = vibration_cost_s(sensor, traj.duration, 1.0 / sc.imu_rate_hz, points=CHEB_POINTS,
+                                wr=CHEB_WR, max_cell=CHEB_MAX_CELL)
+        if cost > max_cost_s:
+            raise InputError("vibration", f"its {len(sensor.vibration.omega)} lines up to "
+                             f"{sensor.vibration.max_omega / (2 * math.pi):.6g} Hz would cost "
+                             f"about {cost:.3g} s of exact increments over "
+                             f"{traj.duration:.6g} s, above max_cost_s = {max_cost_s:g} s "
+                             "(fewer lines: a coarser resolution_hz or a narrower band)",
+                             None, show_value=False)
     if traj.sample_count(sc.imu_rate_hz) < 2:
         raise InputError("segments", "the scenario is shorter than two IMU samples "
                          f"({traj.duration:.6g} s at {sc.imu_rate_hz:g} Hz)", None, show_value=False)

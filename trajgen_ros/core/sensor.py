@@ -52,8 +52,9 @@ from . import MAT_FLU_RFU, MAT_RFU_FLU, chebyshev
 from .fields import DEG, Fields
 from .validation import InputError
 
-__all__ = ["ImuMount", "MAX_LEVER_ARM_M", "SensorModel", "angular_acceleration_rfu",
-           "mat_from_rpy", "parse_mount", "rows_times", "sensor_model"]
+__all__ = ["ImuMount", "MAX_LEVER_ARM_M", "SensorModel", "VIBRATION_LINE_NODE_S",
+           "angular_acceleration_rfu", "mat_from_rpy", "parse_mount", "rows_times",
+           "sensor_model", "vibration_cost_s"]
 
 #: Largest lever-arm component [m] accepted (a vehicle, not a planet).
 MAX_LEVER_ARM_M = 100.0
@@ -352,6 +353,26 @@ class SensorModel:
         if w is not None:
             gyro = gyro + w
         return gyro, acc
+
+
+#: Seconds per vibration line and integrand node (the dd phase, a sine and a cosine, the
+#: sums), on the reference machine of the cost estimate (:mod:`.cost`), rounded up.
+VIBRATION_LINE_NODE_S = 1.5e-7
+
+
+def vibration_cost_s(model, duration_s, dt, *, points, wr, max_cell):
+    """
+    Estimated seconds the vibration's sinusoids add to the exact increments of a run:
+    integrand nodes per second of run (``points`` Chebyshev points per cell of half-length
+    ``min(max_cell / 2, wr / (4 omega_max))``, at least one cell per sample interval: the
+    cells of :func:`.imu.exact_increments_rfu`) times the lines times
+    :data:`VIBRATION_LINE_NODE_S`; 0 without vibration.
+    """
+    if model is None or model.vibration is None:
+        return 0.0
+    rad = min(0.5 * max_cell, wr / (4.0 * model.vibration.max_omega))
+    per_s = points * max(math.ceil(dt / (2.0 * rad)) / dt, 1.0 / (2.0 * rad))
+    return float(duration_s * per_s * len(model.vibration.omega) * VIBRATION_LINE_NODE_S)
 
 
 def sensor_model(scenario, seed=0):
