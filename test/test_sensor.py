@@ -176,7 +176,8 @@ def test_mounted_increments_exact_against_references():
     pipeline's ``imu.increments``) within 2e-15 of full scale of the double-double reference
     (the level of ``test_imu.test_exact_increments_at_rounding_on_every_piece_type``), and
     within 5e-14 of the Gauss-Legendre integral of the pointwise f^s with the
-    finite-difference alpha (the difference's rounding, ~2e-13 of |alpha|, times |r| dt).  The lever-arm part is far above both levels.
+    finite-difference alpha (the difference's rounding, ~2e-13 of |alpha|, times |r| dt).
+    The lever-arm part is far above both levels.
     """
     sc = mounted()
     traj = Trajectory(sc)
@@ -226,7 +227,8 @@ def test_mounted_quadrature_converged_and_additive():
     ex2 = imu.exact_increments_rfu(traj, t2, 0.02, sensor=model)
     n = len(t2) * 2
     for a, b in zip(ex, ex2):
-        assert np.abs(a[:n].sum(axis=0) - b.sum(axis=0)).max() <= 1e-12 * np.abs(b).sum(axis=0).max()
+        scale = np.abs(b).sum(axis=0).max()
+        assert np.abs(a[:n].sum(axis=0) - b.sum(axis=0)).max() <= 1e-12 * scale
 
 
 def test_rate_step_puts_the_velocity_step_into_its_interval():

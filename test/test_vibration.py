@@ -218,8 +218,9 @@ def test_random_vibration_psd_matches_the_configured_psd():
     sampled at 100 Hz over one period of the multisine (1 / df = 100 s), Welch with K = 100
     non-overlapping Hann segments of 1 s: each PSD bin estimate is S chi^2_{2K} / (2K)
     (about 100 random-phase lines per bin, so a segment's periodogram is exponential),
-    relative spread 1 / sqrt(K) = 10 %.  Every bin inside the band (its two edge bins aside, Hann leakage) within 4
-    sigma; the band mean within 3 sigma / sqrt(bins); out of band, below 1e-3 of S.
+    relative spread 1 / sqrt(K) = 10 %.  Every bin inside the band (its two edge bins
+    aside, Hann leakage) within 4 sigma; the band mean within 3 sigma / sqrt(bins); out of
+    band, below 1e-3 of S.
     """
     from scipy.signal import welch
     from trajgen_ros.core.vibration import G0, parse_vibration

@@ -1,5 +1,6 @@
 """
-The IMU as a body of its own: its mounting on ``base_link`` (lever arm and rotation).
+The IMU as a body of its own: its mounting on ``base_link`` (lever arm and rotation) and
+its vibration on that mount (:mod:`.vibration`; equations S5, S6 in :class:`SensorModel`).
 
 The truth trajectory describes ``base_link``; the IMU sits at the point ``r`` of the body
 (the lever arm, base_link axes) with its own axes ``s`` (``imu_link``).  An ideal IMU at
