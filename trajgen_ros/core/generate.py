@@ -20,7 +20,7 @@ import numpy as np
 
 from .cost import DEFAULT_MAX_COST_S
 from .gnss import GnssSamples, GnssStream
-from .imu import INVERSIONS, IncrementStream
+from .imu import INVERSIONS, IncrementStream, sensor_for
 from .samples import ImuSamples, NavStates, Origin
 from .scenario import Scenario, with_rates
 from .trajectory import Trajectory, rfu_to_flu
@@ -173,7 +173,12 @@ class GenerationStream:
             count = min(n, VARIANCE_POINTS)
             i = (np.arange(count, dtype=np.int64) * n) // count       # intervals, from 0
             t_mid = (2 * i + 1) / (2.0 * self.imu_rate_hz)
-            om, f, _ = self.trajectory.rates_and_force(t_mid)
+            from .sensor import sensor_model
+            sensor = sensor_model(self.scenario, self.seed)
+            if sensor is None:
+                om, f, _ = self.trajectory.rates_and_force(t_mid)
+            else:       # the mounted IMU's rate and force (imu_link)
+                om, f = sensor.rates_and_force(self.trajectory, t_mid)
             rate, force = rfu_to_flu(om), rfu_to_flu(f)
         return m.output_variance_from_rates(rate, force, dt=self.dt,
                                             duration=self.n_imu * self.dt)
@@ -195,7 +200,7 @@ class GenerationStream:
         are computed (increments and errors, no truth) only for the state they carry.
         """
         b_len = self.block_samples
-        inc = IncrementStream(self.trajectory, self.imu_rate_hz, self.inversion)
+        inc = IncrementStream(self.trajectory, self.imu_rate_hz, self.inversion, self.seed)
         errors = None
         if self._with_errors:
             errors = self.error_model.stream(dt=self.dt, rng=np.random.default_rng(self.seed))
@@ -396,6 +401,19 @@ def open_stream(scenario, *, inversion="exact", ideal=False, seed=0, imu_rate_hz
         from .errors import parse_error_model
         error_model = parse_error_model(None if ideal else sc.imu_errors, field="imu_errors")
     traj = Trajectory(sc, max_cost_s=max_cost_s)
+    sensor = sensor_for(traj, inversion, seed)   # a mount or vibration: not one_plus_previous
+    if max_cost_s is not None and sensor is not None:
+        from .imu import CHEB_MAX_CELL, CHEB_POINTS, CHEB_WR
+        from .sensor import vibration_cost_s
+        cost = vibration_cost_s(sensor, traj.duration, 1.0 / sc.imu_rate_hz, points=CHEB_POINTS,
+                                wr=CHEB_WR, max_cell=CHEB_MAX_CELL)
+        if cost > max_cost_s:
+            raise InputError("vibration", f"its {len(sensor.vibration.omega)} lines up to "
+                             f"{sensor.vibration.max_omega / (2 * math.pi):.6g} Hz would cost "
+                             f"about {cost:.3g} s of exact increments over "
+                             f"{traj.duration:.6g} s, above max_cost_s = {max_cost_s:g} s "
+                             "(fewer lines: a coarser resolution_hz or a narrower band)",
+                             None, show_value=False)
     if traj.sample_count(sc.imu_rate_hz) < 2:
         raise InputError("segments", "the scenario is shorter than two IMU samples "
                          f"({traj.duration:.6g} s at {sc.imu_rate_hz:g} Hz)", None, show_value=False)

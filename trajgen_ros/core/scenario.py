@@ -63,6 +63,8 @@ class Scenario:
     notes: str = ""
     source: str = ""
     joins: str = "instant"   #: "instant" (rate steps, the paper) | "smooth" (blended)
+    imu_mount: object = None  #: core.sensor.ImuMount, or None: the IMU at base_link
+    vibration: object = None  #: raw ``vibration:`` section (validated; core.vibration)
 
     @property
     def known_duration(self):
@@ -114,6 +116,11 @@ def parse_scenario(data, *, name="scenario", source=""):
     errs = f.raw("imu_errors", None)
     gnss = parse_gnss(f.raw("gnss", None), field="gnss", imu_rate_hz=imu_rate)
     joins = f.choice("joins", JOINS, "instant")
+    from .sensor import parse_mount
+    mount = parse_mount(f.raw("imu_mount", None))
+    from .vibration import check_vibration
+    vib = f.raw("vibration", None)
+    check_vibration(vib)
     segs_raw = f.raw("segments")
     if not isinstance(segs_raw, list) or not segs_raw:
         raise InputError("segments", "must be a non-empty list of segments", segs_raw)
@@ -125,7 +132,8 @@ def parse_scenario(data, *, name="scenario", source=""):
     sc = Scenario(name=nm, gnss=gnss, lat0=lat0, lon0=lon0, h0=h0, euler0=(psi0, th0, ga0), v0_n=v0,
                   imu_rate_hz=imu_rate, truth_rate_hz=truth_rate, gravity_model=grav,
                   earth_rate=earth_rate, body_axes=axes, segments=segs, imu_errors=errs,
-                  description=desc, notes=notes, source=source, joins=joins)
+                  description=desc, notes=notes, source=source, joins=joins,
+                  imu_mount=mount, vibration=vib)
     # durations of turn / pitch segments depend on the state; Trajectory checks the total.
     return sc
 

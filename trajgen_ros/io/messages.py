@@ -353,11 +353,18 @@ def encode_metadata(origin, *, start_time=0.0, imu_dt=None, frames=Frames(), sce
 def _generated_metadata(scenario, origin, trajectory, *, imu_dt, seed, inversion, error_model,
                         start_time, frames):
     """The ``/trajgen/metadata`` topic of a generation run (one message); with a GNSS
-    receiver its ``extra`` also holds ``gnss`` (the configuration, SI, and its frame)."""
+    receiver its ``extra`` also holds ``gnss`` (the configuration, SI, and its frame);
+    ``imu_mount`` (lever arm [m], rpy [deg], :meth:`~trajgen_ros.core.sensor.ImuMount.to_dict`)
+    and ``vibration`` (the scenario's section) only when the scenario has them."""
     extra = {"gravity_model": scenario.gravity_model, "earth_rate": bool(scenario.earth_rate),
              "imu_rate_hz": scenario.imu_rate_hz, "truth_rate_hz": scenario.truth_rate_hz,
              "ideal": bool(error_model.is_ideal),
              "segments": trajectory.segment_spans()}
+    mount = getattr(scenario, "imu_mount", None)
+    if mount is not None:
+        extra["imu_mount"] = mount.to_dict()
+    if getattr(scenario, "vibration", None) is not None:
+        extra["vibration"] = scenario.vibration       # the section as given (JSON-safe YAML)
     if getattr(scenario, "gnss", None) is not None:
         extra["gnss"] = dict(scenario.gnss.as_dict(), frame=frames.gnss)
     return encode_metadata(
