@@ -1,7 +1,8 @@
 """
 The generator node with a GNSS receiver, live, in-process: the recorded ``gnss/fix`` and
 ``gnss/vel`` (and every other topic) are the bytes of ``trajgen generate``, and the latched
-``/tf_static`` holds ``base_link -> gnss_link`` with the antenna lever arm.
+``/tf_static`` holds ``base_link -> gnss_link`` with the antenna lever arm next to
+``base_link -> imu_link`` with the IMU mount, in one latched message.
 """
 
 import numpy as np
@@ -9,6 +10,7 @@ from rosbags.typesys import Stores, get_typestore
 
 from ros_helpers import graph, params, same_messages
 from trajgen_ros.apps import cli
+from trajgen_ros.core.sensor import parse_mount
 from trajgen_ros.io import messages as m
 from trajgen_ros.io.bag import read_raw
 from trajgen_ros.ros.generator import GeneratorNode
@@ -27,6 +29,8 @@ GNSS = ("gnss:\n"
         "  antenna_lever_arm_m: [0.8, -0.2, 1.1]\n"
         "  outages: [{start_s: 1.0, end_s: 1.6}]\n"
         "  status: [{start_s: 2.0, end_s: 3.0, status: sbas_fix}]\n")
+#: An IMU mount beside the receiver: both transforms share the one latched /tf_static message.
+MOUNT = {"lever_arm_m": [0.3, -0.1, 0.05], "rpy_deg": [0.0, 5.0, 90.0]}
 
 
 def write_gnss_scenario(path):
@@ -40,6 +44,7 @@ def write_gnss_scenario(path):
         "segments:",
         "  - {type: accelerate, duration_s: 2.0, accel_mps2: 1.0}",
         "  - {type: turn, bank_deg: 20, roll_rate_dps: 20, heading_change_deg: 20}",
+        f"imu_mount: {{lever_arm_m: {MOUNT['lever_arm_m']}, rpy_deg: {MOUNT['rpy_deg']}}}",
         GNSS])
     path.write_text(text, encoding="utf-8")
     return path
@@ -67,7 +72,7 @@ def test_live_gnss_topics_equal_the_offline_bag(tmp_path):
     fix = m.decode_gnss_fix(b[m.TOPIC_GNSS_FIX].data)
     assert (fix["status"] == -1).sum() == 3                 # t_meas 1.0, 1.2, 1.4
     assert len(b[m.TOPIC_GNSS_VEL]) == len(fix["status"]) - 3
-    # /tf_static: base_link -> imu_link (identity) and base_link -> gnss_link (the lever arm)
+    # /tf_static: base_link -> imu_link (the mount) and base_link -> gnss_link (the lever arm)
     ts = get_typestore(Stores.ROS2_JAZZY)
     static = [ts.deserialize_cdr(d, "tf2_msgs/msg/TFMessage") for d in a["/tf_static"].data]
     transforms = {t.child_frame_id: t for msg in static for t in msg.transforms}
@@ -77,6 +82,14 @@ def test_live_gnss_topics_equal_the_offline_bag(tmp_path):
     np.testing.assert_array_equal([tr.translation.x, tr.translation.y, tr.translation.z],
                                   [0.8, -0.2, 1.1])
     assert (tr.rotation.x, tr.rotation.y, tr.rotation.z, tr.rotation.w) == (0, 0, 0, 1)
+    mount = parse_mount(MOUNT)
+    ti = transforms["imu_link"].transform
+    assert transforms["imu_link"].header.frame_id == "base_link"
+    np.testing.assert_array_equal([ti.translation.x, ti.translation.y, ti.translation.z],
+                                  MOUNT["lever_arm_m"])
+    np.testing.assert_array_equal([ti.rotation.x, ti.rotation.y, ti.rotation.z, ti.rotation.w],
+                                  mount.q_bs)
+    assert not np.array_equal(mount.q_bs, [0.0, 0.0, 0.0, 1.0])
 
 
 def test_player_plays_the_gnss_topics_as_recorded(tmp_path):
