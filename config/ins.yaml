@@ -2,12 +2,13 @@
 # Every value below is the default; all are read once at start-up.
 ins:
   ros__parameters:
-    algorithm: three_sample       # single_sample | one_plus_previous | two_sample | three_sample | three_sample_miller | four_sample; default: three_sample
+    algorithm: three_sample       # single_sample | one_plus_previous | two_sample | three_sample | three_sample_miller | four_sample | four_sample_symmetric; default: three_sample
     input: increments             # increments (imu/delta_theta + imu/delta_velocity, exact) | imu (imu/data_raw x nominal period); default: increments
     model_from_metadata: true     # take gravity_model and earth_rate from trajgen/metadata when it has them (as trajgen ins does); default: true
     gravity_model: wgs84          # wgs84 | paper | none, used when not from the metadata; default: wgs84
     earth_rate: true              # include the Earth rate, used when not from the metadata; default: true
     second_order_rotation: false  # add 1/6 dTheta x (dTheta x dV) to the velocity rotation term; default: false
+    higher_order: false           # the next terms of the rotation vector and velocity series on the polynomial fit of each update, and Adams-Moulton mean velocity in the low-rate part (as trajgen ins --higher-order); default: false
     tail: single_sample           # increments left over at the end: single_sample | drop; default: single_sample
     imu_period_s: 0.0             # [s] nominal IMU period, 0 .. 1; 0 = from the metadata, else the stamps; default: 0.0
     initial_source: truth         # truth (first ground_truth/odom + fix that starts an increment) | parameters (initial_*); default: truth

@@ -32,12 +32,13 @@ from trajgen_ros.ros.recorder import RecorderNode
 RECORDER_SUBS = 5
 
 
-@pytest.mark.parametrize("algorithm, source, time_scale", [
-    ("three_sample", "increments", 20.0), ("one_plus_previous", "imu", 20.0),
+@pytest.mark.parametrize("algorithm, source, time_scale, higher_order", [
+    ("three_sample", "increments", 20.0, False), ("one_plus_previous", "imu", 20.0, False),
+    ("four_sample_symmetric", "increments", 20.0, True),
     # as fast as it goes: 1001 truth messages arrive before the metadata wait ends
-    ("two_sample", "increments", 0.0)])
+    ("two_sample", "increments", 0.0, False)])
 def test_live_ins_equals_trajgen_ins_on_the_recorded_bag(tmp_path, algorithm, source,
-                                                        time_scale):
+                                                        time_scale, higher_order):
     scenario = write_scenario(tmp_path / "tiny.yaml", duration_s=10.0 if time_scale == 0 else 5.0,
                               truth_rate_hz=100 if time_scale == 0 else 10)
     live, offline = tmp_path / "live", tmp_path / "offline"
@@ -49,7 +50,7 @@ def test_live_ins_equals_trajgen_ins_on_the_recorded_bag(tmp_path, algorithm, so
             # before the recorder decides the stream has ended
             end_quiet_s=3.0 if time_scale == 0 else 0.5)))
         ins = g.add(lambda c: InsNode(context=c, parameter_overrides=params(
-            algorithm=algorithm, input=source)))
+            algorithm=algorithm, input=source, higher_order=higher_order)))
         gen = g.add(lambda c: GeneratorNode(context=c, parameter_overrides=params(
             scenario=str(scenario), seed=5, time_scale=time_scale,
             wait_for_subscriptions=RECORDER_SUBS + ins_subs)))
@@ -58,13 +59,19 @@ def test_live_ins_equals_trajgen_ins_on_the_recorded_bag(tmp_path, algorithm, so
         assert g.join(rec, 30), "recorder did not stop"
         counts = dict(ins.counts)
     assert counts == {}                                  # a clean stream: nothing to report
+    options = ["--higher-order"] if higher_order else []
     assert cli.main(["ins", str(live), "-o", str(offline), "--algorithm", algorithm,
-                     "--input", source]) == 0
+                     "--input", source] + options) == 0
     a, b = read_raw(live), read_raw(offline)
     for topic in ("/ins/odom", "/ins/fix"):
         # 500 increments: the initial state + one state per update (+ single-sample tail)
         assert len(a[topic]) == len(b[topic]) > 1
         assert same_messages(a[topic].data, b[topic].data), topic
+    if higher_order:    # the parameter took effect: without it the estimate differs
+        plain = tmp_path / "plain"
+        assert cli.main(["ins", str(live), "-o", str(plain), "--algorithm", algorithm,
+                         "--input", source]) == 0
+        assert not same_messages(read_raw(plain)["/ins/odom"].data, a["/ins/odom"].data)
 
 
 def _stream(tmp_path):

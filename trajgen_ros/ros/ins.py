@@ -91,6 +91,9 @@ PARAMS = (
     Param("earth_rate", True, "Include the Earth rate when not from the metadata"),
     Param("second_order_rotation", False, "Add 1/6 dTheta x (dTheta x dV) to the velocity "
           "rotation term"),
+    Param("higher_order", False, "The next terms of the rotation vector and velocity series "
+          "on the polynomial fit of each update, and Adams-Moulton mean velocity in the "
+          "low-rate part (as trajgen ins --higher-order)"),
     Param("tail", "single_sample", "Increments left over at the end (count not a multiple "
           "of the algorithm's N)", choices=_tails()),
     Param("imu_period_s", 0.0, "Nominal IMU period; 0: from the metadata, else the stamps",
@@ -389,8 +392,8 @@ class InsNode(TrajgenNode):
             initial, epoch_ns=chosen, dt_ns=dt_ns,
             start_ns=int(meta.get("start_time_ns", chosen)), algorithm=p["algorithm"],
             gravity_model=gravity, earth_rate=earth_rate,
-            second_order_rotation=p["second_order_rotation"], max_gap_s=p["max_gap_s"],
-            mount=mount)
+            second_order_rotation=p["second_order_rotation"], higher_order=p["higher_order"],
+            max_gap_s=p["max_gap_s"], mount=mount)
         self._events(events)
         self._publish(first)
         self.get_logger().info(
