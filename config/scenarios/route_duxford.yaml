@@ -13,6 +13,18 @@ gravity_model: wgs84
 earth_rate: true
 joins: smooth             # every rate and acceleration change blended over transition_s (2 s)
 imu_errors: tactical
+gnss:                     # a single-frequency receiver (gnss/fix, gnss/vel; README: robot_localization)
+  rate_hz: 10
+  latency_s: 0.1          # stamps 100 ms after the measurement
+  position_sigma_h_m: 0.5
+  position_sigma_v_m: 1.0
+  position_gm_sigma_h_m: 1.0          # slow errors (atmosphere, multipath), correlation time below
+  position_gm_sigma_v_m: 2.0
+  position_gm_time_constant_s: 60
+  velocity_sigma_h_mps: 0.05
+  velocity_sigma_v_mps: 0.1
+  antenna_lever_arm_m: [0.2, 0.0, 0.15]   # antenna on the fuselage top, base_link FLU
+  outages: [{start_s: 600, end_s: 630}]   # 30 s without a fix (jamming): the INS alone
 segments:
   - {type: hold, duration_s: 10}                      # straight and level over the field
   - type: route
