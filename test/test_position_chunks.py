@@ -10,7 +10,7 @@ def test_chunked_position_equals_the_whole_piece_solution(monkeypatch):
     segs = [{"type": "accelerate", "duration_s": 5, "accel_mps2": 2.0},
             {"type": "coning", "duration_s": 60, "cone_angle_deg": 2.0, "frequency_hz": 1.0}]
     whole = traj_of(segs)
-    n_cells = len(whole._pos_solutions[1].coef)
+    n_cells = whole.position_of(1).n_cells
     assert n_cells > 100
     monkeypatch.setattr(position, "CHUNK_CELLS", 37)      # many runs, one cut mid-cycle
     chunked = traj_of(segs)
@@ -22,7 +22,7 @@ def test_chunked_position_equals_the_whole_piece_solution(monkeypatch):
     assert np.max(np.abs(a.lon - b.lon)) < 1e-15
     assert np.max(np.abs(a.h - b.h)) < 1e-10
     # continuous across every run boundary: the end of one run is the start of the next
-    sol = chunked._pos_solutions[1]
+    sol = chunked.position_of(1)
     for k in range(37, n_cells, 37):
         tau = k * sol.cell
         left = sol.sol(np.array([tau - 1e-12]))[:, 0]

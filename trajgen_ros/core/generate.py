@@ -116,7 +116,10 @@ class GenerationStream:
         (``Trajectory.rates_and_force``) at ``M = min(n_imu, VARIANCE_POINTS)`` evenly
         spaced interval midpoints (:meth:`~.errors.ImuErrorModel.output_variance_from_rates`:
         the midpoint values differ from the mean increments by ``O(dt^2)``, and M below
-        ``n_imu`` adds the error of an M-point rule for the run mean).
+        ``n_imu`` adds the error of an M-point rule for the run mean).  The position there
+        is the solution when it was solved up front (``Trajectory.position_up_front``, a
+        short run), else its trapezoid dead reckoning on the midpoints
+        (``Trajectory.dead_reckoned``: no position is solved before the first window).
     block_samples : IMU samples per computation block (:data:`BLOCK_SAMPLES`).
     """
 
@@ -158,7 +161,11 @@ class GenerationStream:
             count = min(n, VARIANCE_POINTS)
             i = (np.arange(count, dtype=np.int64) * n) // count       # intervals, from 0
             t_mid = (2 * i + 1) / (2.0 * self.imu_rate_hz)
-            om, f, _ = self.trajectory.rates_and_force(t_mid)
+            traj = self.trajectory
+            # a long run's position is solved only as the windows reach it: here the
+            # trapezoid dead reckoning on the midpoints stands in for it
+            truth = None if traj.position_up_front else traj.dead_reckoned(t_mid)
+            om, f, _ = traj.rates_and_force(t_mid, truth=truth)
             rate, force = rfu_to_flu(om), rfu_to_flu(f)
         return m.output_variance_from_rates(rate, force, dt=self.dt,
                                             duration=self.n_imu * self.dt)

@@ -15,6 +15,7 @@ vectorized pass over all nodes; it stops when the nodes no longer move above rou
 """
 
 import math
+from collections import OrderedDict
 
 import numpy as np
 
@@ -33,6 +34,8 @@ MAX_CELLS = 1_000_000
 MAX_ITER = 60
 #: Cells solved together (bounds the working memory of a long piece).
 CHUNK_CELLS = 8192
+#: Solved runs of :data:`CHUNK_CELLS` cells kept per piece (a run costs 400 bytes a cell).
+KEEP_CHUNKS = 4
 
 def _integral_weights(p):
     """``int_{-1}^{1} T_j ds``: ``2 / (1 - j^2)`` for even j, 0 for odd j."""
@@ -51,35 +54,97 @@ def geo_rate(lat0, h0, d, v):
                     axis=-1)
 
 
+def position_cells(piece):
+    """Number of Chebyshev cells of a piece's position solution (module constants)."""
+    w = piece.bandwidth()
+    half = 0.5 * MAX_CELL if w <= 0.0 else min(0.5 * MAX_CELL, CELL_WR / w)
+    return min(MAX_CELLS, max(1, int(math.ceil(float(piece.T) / (2.0 * half)))))
+
+
 class PiecePosition:
     """
-    ``pos0 + d(tau)`` over a piece (see the module docstring).
+    ``pos0 + d(tau)`` over a piece (see the module docstring), solved lazily: a run of
+    :data:`CHUNK_CELLS` cells is solved when a time in it is first asked for, after every
+    run before it (each run starts from the end of the one before).  The solution is the
+    same bit for bit whatever the order of the requests: a run's result depends only on
+    its start displacement, which is kept (3 numbers a run) once known.  At most
+    :data:`KEEP_CHUNKS` solved runs are kept; an evicted run asked for again is solved again
+    from its kept start, to the same bits -- the memory of a long piece stays bounded.
 
     Parameters
     ----------
     piece : Piece
         With its velocity model set.
     pos0 : (3,) latitude [rad], longitude [rad], height [m] at the piece's start.
+    on_solved : callable, optional
+        ``on_solved(position, first, last)``, called once per run of cells ``first ..
+        last - 1`` when it is first solved (the plausibility check of the height).
     """
 
-    def __init__(self, piece, pos0):
+    def __init__(self, piece, pos0, *, on_solved=None):
+        self.piece = piece
         self.pos0 = np.asarray(pos0, dtype=float)
-        T = float(piece.T)
-        w = piece.bandwidth()
-        half = 0.5 * MAX_CELL if w <= 0.0 else min(0.5 * MAX_CELL, CELL_WR / w)
-        n_cells = min(MAX_CELLS, max(1, int(math.ceil(T / (2.0 * half)))))
-        self.cell = T / n_cells
-        self.coef = np.empty((n_cells, POINTS, 3))
-        self.anchors = np.zeros((n_cells + 1, 3))
+        #: number of Chebyshev cells of the piece
+        self.n_cells = position_cells(piece)
+        self.cell = float(piece.T) / self.n_cells
+        #: cells per run (:data:`CHUNK_CELLS` when made) and number of runs
+        self.chunk_cells = CHUNK_CELLS
+        self.n_chunks = -(-self.n_cells // self.chunk_cells)
         self.iterations = 0
-        # cells solved CHUNK_CELLS at a time, each run of cells from the end of the one
-        # before: the working arrays stay bounded however long the piece is
-        for first in range(0, n_cells, CHUNK_CELLS):
-            last = min(n_cells, first + CHUNK_CELLS)
-            self._solve(piece, first, last)
+        self._on_solved = on_solved
+        self._starts = [np.zeros(3)]        # displacement at the start of each run known
+        self._cache = OrderedDict()         # run -> (coef (n, POINTS, 3), anchors (n + 1, 3))
 
-    def _solve(self, piece, first, last):
-        """Picard iteration (module docstring) over cells ``first .. last - 1``."""
+    @property
+    def solved_runs(self):
+        """Runs solved so far (each once; the first ``solved_runs`` of the piece)."""
+        return len(self._starts) - 1
+
+    @property
+    def solved(self):
+        """True once every run has been solved (the end position is known)."""
+        return len(self._starts) > self.n_chunks
+
+    def solve_all(self):
+        """Solve every run not solved yet, in order (what :meth:`end` needs)."""
+        if not self.solved:
+            self._chunk(self.n_chunks - 1)
+        return self
+
+    def end(self):
+        """Position (3,) at the piece's end, ``sol(T)``."""
+        return self.sol(float(self.piece.T))
+
+    def _chunk(self, c):
+        """``(coef, anchors)`` of run ``c``, solving the runs before it first if needed."""
+        hit = self._cache.get(c)
+        if hit is not None:
+            self._cache.move_to_end(c)
+            return hit
+        while len(self._starts) <= c + 1:   # runs not solved yet, in order
+            k = len(self._starts) - 1
+            coef, anchors = self._solve(k)
+            self._starts.append(anchors[-1].copy())
+            self._keep(k, (coef, anchors))
+            if self._on_solved is not None:
+                self._on_solved(self, k * self.chunk_cells,
+                                min(self.n_cells, (k + 1) * self.chunk_cells))
+        hit = self._cache.get(c)
+        if hit is None:                     # evicted: the same bits again from its start
+            hit = self._solve(c)
+            self._keep(c, hit)
+        return hit
+
+    def _keep(self, c, value):
+        self._cache[c] = value
+        self._cache.move_to_end(c)
+        while len(self._cache) > KEEP_CHUNKS:
+            self._cache.popitem(last=False)
+
+    def _solve(self, c):
+        """Picard iteration (module docstring) over the cells of run ``c``."""
+        piece = self.piece
+        first, last = c * self.chunk_cells, min(self.n_cells, (c + 1) * self.chunk_cells)
         lat0, h0 = float(self.pos0[0]), float(self.pos0[2])
         n = last - first
         rad = 0.5 * self.cell
@@ -90,7 +155,7 @@ class PiecePosition:
         # that times the interpolant's mean over [-1, x_i]: the same matrix for every cell
         q = chebyshev.mean_matrix(np.full(POINTS, -1.0), x, POINTS) * (rad * (1.0 + x))
         w_int = rad * _integral_weights(POINTS)
-        start = self.anchors[first]
+        start = self._starts[c]
         d = np.broadcast_to(start, (n, POINTS, 3)).copy()
         for it in range(1, MAX_ITER + 1):
             g = geo_rate(lat0, h0, d.reshape(-1, 3), v).reshape(n, POINTS, 3)
@@ -103,18 +168,27 @@ class PiecePosition:
             if np.all(moved <= 2.0 * np.finfo(float).eps * np.abs(d).max(axis=(0, 1))):
                 break
         self.iterations = max(self.iterations, it)
-        self.coef[first:last] = coef
-        self.anchors[first:last + 1] = anchors
+        return coef, anchors
 
     def sol(self, tau):
         """Position at ``tau`` (scalar -> (3,), (N,) -> (3, N)), like a dense ODE output."""
         scalar = np.ndim(tau) == 0
         tau = np.atleast_1d(np.asarray(tau, dtype=float))
-        n_cells = len(self.coef)
-        j = np.clip(np.floor(tau / self.cell).astype(int), 0, n_cells - 1)
+        j = np.clip(np.floor(tau / self.cell).astype(int), 0, self.n_cells - 1)
         start = j * self.cell
         s = (tau - start) / (0.5 * self.cell) - 1.0
-        d = self.anchors[j] + (tau - start)[:, None] * chebyshev.integrate_points(
-            self.coef, j, np.full_like(s, -1.0), s)
+        # the coefficients and anchors of the cells asked for, gathered from their runs;
+        # cells renumbered in order (the same grouping as on the whole piece's arrays)
+        cells, local = np.unique(j, return_inverse=True)
+        coef = np.empty((len(cells), POINTS, 3))
+        anchors = np.empty((len(cells), 3))
+        runs = cells // self.chunk_cells
+        for c in np.unique(runs).tolist():
+            sel = np.flatnonzero(runs == c)
+            run_coef, run_anchors = self._chunk(c)
+            coef[sel] = run_coef[cells[sel] - c * self.chunk_cells]
+            anchors[sel] = run_anchors[cells[sel] - c * self.chunk_cells]
+        d = anchors[local] + (tau - start)[:, None] * chebyshev.integrate_points(
+            coef, local, np.full_like(s, -1.0), s)
         out = (d + self.pos0).T
         return out[:, 0] if scalar else out

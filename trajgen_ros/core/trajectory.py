@@ -6,6 +6,14 @@ solution of ``lat' = v_N / (R_M + h)``, ``lon' = v_E / ((R_N + h) cos lat)``, ``
 per piece by Picard iteration on Chebyshev cells (``core.position``; against an
 independent ECEF formulation in ``test/test_trajectory.py``).  :meth:`Trajectory.evaluate` evaluates
 everything at any array of times, vectorized.
+
+What is closed form is built and checked up front: the pieces, their durations and spans,
+the cost estimate and the plausibility of rate, acceleration and speed.  The position of a
+short run (:data:`EAGER_CELLS`) is solved up front too; a longer run's is solved on first
+use, piece by piece and run of cells by run of cells, in order, so the first seconds of a
+long run need only its beginning -- the same numbers bit for bit either way
+(:class:`.position.PiecePosition`).  Its altitude check then comes when the position is
+solved (:meth:`Trajectory._altitude_check`).
 """
 
 from dataclasses import dataclass
@@ -14,7 +22,7 @@ import numpy as np
 
 from . import MAT_RFU_FLU, earth
 from .cost import DEFAULT_MAX_COST_S, CostMeter
-from .position import PiecePosition
+from .position import CHUNK_CELLS, PiecePosition, geo_rate, position_cells
 from .rotation import mat_to_quat
 from .samples import NavStates, Origin
 from .scenario import MAX_IMU_SAMPLES, PLAUSIBLE
@@ -33,6 +41,33 @@ def rfu_to_flu(vec):
     out[:, 1] = 0.0 - vec[:, 0]
     out[:, 2] = vec[:, 2] + 0.0
     return out
+
+
+#: Position cells of a run solved (and checked) up front, as the pieces are built: about a
+#: tenth of a second of work; a longer run's position is solved on first use, in order.
+EAGER_CELLS = CHUNK_CELLS
+
+
+class _PendingState(State):
+    """
+    The :class:`~.segments.State` at the end of piece ``j``: attitude and velocity closed
+    form, the position (``lat``, ``lon``, ``h``) solved only if a segment reads it (a turn
+    reads the gravity there), through :meth:`Trajectory.end_position`.
+    """
+
+    def __init__(self, euler, v_n, trajectory, j):
+        self.euler = tuple(float(x) for x in euler)
+        self.v_n = np.asarray(v_n, dtype=float)
+        self._trajectory, self._j, self._pos = trajectory, j, None
+
+    def _position(self):
+        if self._pos is None:
+            self._pos = self._trajectory.end_position(self._j)
+        return self._pos
+
+    lat = property(lambda self: float(self._position()[0]))
+    lon = property(lambda self: float(self._position()[1]))
+    h = property(lambda self: float(self._position()[2]))
 
 
 @dataclass
@@ -71,6 +106,7 @@ class Trajectory:
 
     def __init__(self, scenario, *, max_cost_s=DEFAULT_MAX_COST_S):
         self.scenario = scenario
+        self._building = True
         meter = CostMeter(imu_rate_hz=scenario.imu_rate_hz, truth_rate_hz=scenario.truth_rate_hz,
                           max_cost_s=max_cost_s)
         self.gravity_model = scenario.gravity_model
@@ -78,29 +114,59 @@ class Trajectory:
         self.origin = Origin(scenario.lat0, scenario.lon0, scenario.h0)
         self.pieces = []
         self.segment_of_piece = []
+        self._positions = []        # PiecePosition of pieces 0 .. len - 1, made in order
+        self._where = []            # each piece's label for the plausibility messages
         state = State(scenario.euler0, scenario.v0_n, scenario.lat0, scenario.lon0, scenario.h0)
         t = 0.0
-        pos = np.array([scenario.lat0, scenario.lon0, scenario.h0])
-        self._pos_solutions = []
+        cells = 0
         self._check_length(scenario.known_duration, "segments")
         for seg in scenario.segments:
             for pc in seg.pieces(state, scenario.gravity_model):
                 pc.t0 = t
                 self._check_length(t + pc.T, f"segments[{seg.index}]")
                 meter.add(pc, seg.path)
-                sol = self._integrate_position(pc, pos)
-                self._check_plausible(pc, sol, seg)
-                self._pos_solutions.append(sol)
+                label = getattr(pc, "label", "")
+                self._where.append(f"{seg.path} ({seg.type}"
+                                   f"{', ' + label if label and label != seg.type else ''})")
+                self._check_plausible_motion(pc, self._where[-1])
                 self.pieces.append(pc)
                 self.segment_of_piece.append(seg.index)
                 t += pc.T
-                pos = sol.sol(pc.T) if sol is not None else pos
-                state = State(pc.end_euler(), pc.end_velocity(), pos[0], pos[1], pos[2])
+                cells += position_cells(pc)
+                if cells <= EAGER_CELLS:   # a short run: solved and checked up front
+                    self.position_of(len(self.pieces) - 1).solve_all()
+                state = _PendingState(pc.end_euler(), pc.end_velocity(), self,
+                                      len(self.pieces) - 1)
         self.duration = t
         #: the estimated generation cost (:class:`.cost.Cost`)
         self.cost = meter.cost
         self.starts = np.array([pc.t0 for pc in self.pieces])
         self.breakpoints = np.append(self.starts, t)
+        #: True when the position was solved (and its altitude checked) up front for the
+        #: whole run; else the rest is solved on first use, in order (:meth:`position_of`)
+        self.position_up_front = (len(self._positions) == len(self.pieces)
+                                  and all(p.solved for p in self._positions))
+        self._building = False
+
+    # ------------------------------------------------------------------ position
+    def position_of(self, j):
+        """
+        The position solution of piece ``j`` (:class:`.position.PiecePosition`), made on
+        first use: it starts where piece ``j - 1`` ends, so the pieces before it are
+        solved first, in order.  Its runs of cells are solved on first use too, each
+        checked against the altitude bound when solved (:meth:`_check_altitude`).
+        """
+        while len(self._positions) <= j:
+            i = len(self._positions)
+            pos0 = (np.array([self.origin.lat, self.origin.lon, self.origin.h]) if i == 0
+                    else self._positions[i - 1].end())
+            self._positions.append(PiecePosition(self.pieces[i], pos0,
+                                                 on_solved=self._altitude_check(i)))
+        return self._positions[j]
+
+    def end_position(self, j):
+        """Latitude, longitude [rad] and height [m] (3,) at the end of piece ``j``."""
+        return self.position_of(j).end()
 
     def segment_spans(self):
         """
@@ -125,20 +191,18 @@ class Trajectory:
                              f"{MAX_IMU_SAMPLES} samples (duration {t:.6g} s at "
                              f"{self.scenario.imu_rate_hz:g} Hz)", None, show_value=False)
 
-    #: points per piece at which :meth:`_check_plausible` samples the motion
+    #: points per piece at which the plausibility checks sample the motion
     PLAUSIBILITY_POINTS = 17
 
-    def _check_plausible(self, pc, sol, seg):
+    def _check_plausible_motion(self, pc, where):
         """
         The motion of a piece within :data:`~.scenario.PLAUSIBLE` (body rate, acceleration,
-        speed, altitude), sampled at :attr:`PLAUSIBILITY_POINTS` points of the piece (the
-        segments bound their sinusoids' peaks themselves); a violation names the segment.
+        speed), sampled at :attr:`PLAUSIBILITY_POINTS` points of the piece (the segments
+        bound their sinusoids' peaks themselves); a violation names the segment.  Closed
+        form: checked as the piece is built, before any position is solved.
         """
         tau = np.linspace(0.0, pc.T, self.PLAUSIBILITY_POINTS)
         _, w, v, a = pc.kinematics(tau)
-        h = sol.sol(tau)[2] if sol is not None else np.full(len(tau), self.origin.h)
-        label = getattr(pc, "label", "")
-        where = f"{seg.path} ({seg.type}{', ' + label if label and label != seg.type else ''})"
         checks = (("body rate", np.degrees(np.linalg.norm(w, axis=1)), "deg/s", "body_rate_dps"),
                   ("acceleration", np.linalg.norm(a, axis=1), "m/s^2", "accel_mps2"),
                   ("speed", np.linalg.norm(v, axis=1), "m/s", "speed_mps"))
@@ -148,17 +212,34 @@ class Trajectory:
                 raise InputError(where, f"the {what} reaches {peak:.3g} {unit}, above the "
                                  f"plausibility bound {PLAUSIBLE[key]:g} {unit} (README, "
                                  "'Scenario reference')", None, show_value=False)
-        lo, hi = PLAUSIBLE["h_m"]
-        bad = (h < lo) | (h > hi) | ~np.isfinite(h)
-        if np.any(bad):
-            raise InputError(where, f"the altitude reaches {float(h[bad][0]):.6g} m, outside the "
-                             f"plausibility bounds [{lo:g}, {hi:g}] m (README, 'Scenario "
-                             "reference')", None, show_value=False)
 
-    # ------------------------------------------------------------------ position
-    def _integrate_position(self, pc, pos0):
-        """The piece's position from ``pos0`` (:class:`.position.PiecePosition`)."""
-        return PiecePosition(pc, pos0)
+    def _altitude_check(self, j):
+        """
+        The altitude of piece ``j`` within ``PLAUSIBLE["h_m"]`` at the same
+        :attr:`PLAUSIBILITY_POINTS` points, each checked when the run of position cells
+        holding it is first solved (``PiecePosition(on_solved=...)``): up front for a run
+        whose position is solved up front (:attr:`position_up_front`), else when the
+        generation reaches it.  A violation names the segment and, found late, the time.
+        """
+        pc, where = self.pieces[j], self._where[j]
+        tau = np.linspace(0.0, pc.T, self.PLAUSIBILITY_POINTS)
+
+        def check(position, first, last):
+            cell = np.clip(np.floor(tau / position.cell).astype(int), 0, position.n_cells - 1)
+            mine = (cell >= first) & (cell < last)
+            if not np.any(mine):
+                return
+            h = position.sol(tau[mine])[2]
+            lo, hi = PLAUSIBLE["h_m"]
+            bad = (h < lo) | (h > hi) | ~np.isfinite(h)
+            if np.any(bad):
+                late = ("" if self._building else
+                        f" at t = {pc.t0 + float(tau[mine][bad][0]):.6g} s (found when the "
+                        "generation reached it: the output before it is complete)")
+                raise InputError(where, f"the altitude reaches {float(h[bad][0]):.6g} m, "
+                                 f"outside the plausibility bounds [{lo:g}, {hi:g}] m{late} "
+                                 "(README, 'Scenario reference')", None, show_value=False)
+        return check
 
     # ------------------------------------------------------------------ evaluate
     def piece_index(self, t):
@@ -190,29 +271,58 @@ class Trajectory:
         tau = np.atleast_1d(np.asarray(tau, dtype=float))
         return self._evaluate(tau, np.broadcast_to(piece, tau.shape), tau, tau_lo)
 
-    def _evaluate(self, t, k, local, local_lo=None, chunk=32768):
+    def _evaluate(self, t, k, local, local_lo=None, chunk=32768, position=True):
         n = len(t)
         if n > chunk:   # blocks that keep the working arrays in cache
             parts = [self._evaluate(t[i:i + chunk], k[i:i + chunk],
                                     None if local is None else local[i:i + chunk],
-                                    None if local_lo is None else local_lo[i:i + chunk], chunk)
+                                    None if local_lo is None else local_lo[i:i + chunk], chunk,
+                                    position)
                      for i in range(0, n, chunk)]
             return TruthRFU(*(np.concatenate([getattr(p, f) for p in parts])
                               for f in ("t", "mat_bn", "omega_nb_b", "v_n", "a_n", "lat",
                                         "lon", "h")))
         out = TruthRFU(t=t, mat_bn=np.empty((n, 3, 3)), omega_nb_b=np.empty((n, 3)),
-                       v_n=np.empty((n, 3)), a_n=np.empty((n, 3)), lat=np.empty(n),
-                       lon=np.empty(n), h=np.empty(n))
+                       v_n=np.empty((n, 3)), a_n=np.empty((n, 3)), lat=np.full(n, np.nan),
+                       lon=np.full(n, np.nan), h=np.full(n, np.nan))
         for j in np.unique(k):
             sel = np.nonzero(k == j)[0]
             pc = self.pieces[j]
             tau = np.clip((t[sel] - pc.t0) if local is None else local[sel], 0.0, pc.T)
             lo = None if local_lo is None else local_lo[sel]
             m, w, v, a = pc.kinematics(tau, lo)
-            pos = self._pos_solutions[j].sol(tau)
             out.mat_bn[sel], out.omega_nb_b[sel], out.v_n[sel], out.a_n[sel] = m, w, v, a
-            out.lat[sel], out.lon[sel], out.h[sel] = pos[0], pos[1], pos[2]
+            if position:
+                pos = self.position_of(j).sol(tau)
+                out.lat[sel], out.lon[sel], out.h[sel] = pos[0], pos[1], pos[2]
         return out
+
+    def dead_reckoned(self, t):
+        """
+        Truth at increasing times ``t`` (N,) with an approximate position: the position ODE
+        (module docstring) integrated by the trapezoid rule on the grid ``0, t`` itself,
+        two Picard passes (the first at the origin's radii), instead of the solution.  No
+        position cell is solved: for run means over a coarse grid (the covariance estimate
+        of a long run), where the position enters only through the radii, gravity and the
+        earth rate.  Error: that of the trapezoid rule on the grid spacing, for the
+        displacement.
+
+        Returns
+        -------
+        TruthRFU
+        """
+        t = np.atleast_1d(np.asarray(t, dtype=float))
+        grid = np.concatenate([[0.0], t])
+        tr = self._evaluate(grid, self.piece_index(grid), None, position=False)
+        lat0, lon0, h0 = self.origin.lat, self.origin.lon, self.origin.h
+        step = np.diff(grid)[:, None]
+        d = np.zeros((len(grid), 3))
+        for _ in range(2):
+            rate = geo_rate(lat0, h0, d, tr.v_n)
+            d = np.vstack([np.zeros(3), np.cumsum(0.5 * step * (rate[1:] + rate[:-1]), axis=0)])
+        tr = TruthRFU(t=t, mat_bn=tr.mat_bn[1:], omega_nb_b=tr.omega_nb_b[1:], v_n=tr.v_n[1:],
+                      a_n=tr.a_n[1:], lat=lat0 + d[1:, 0], lon=lon0 + d[1:, 1], h=h0 + d[1:, 2])
+        return tr
 
     def sample_count(self, rate_hz):
         """The last sample number ``n`` within the scenario: samples ``k / rate``, k <= n."""
@@ -228,16 +338,20 @@ class Trajectory:
         return self.evaluate(t).to_nav_states()
 
     # ------------------------------------------------------------------ IMU integrands
-    def rates_and_force(self, t, piece=None, *, local=False, tau_lo=None):
+    def rates_and_force(self, t, piece=None, *, local=False, tau_lo=None, truth=None):
         """
         Ideal gyro rate omega_ib^b and specific force f^b (RFU) at times ``t``.
 
         ``omega_ib^b = omega_nb^b + C_n^b (omega_ie^n + omega_en^n)`` (eq. 13-17) and
         ``f^b = C_n^b (a^n + (2 omega_ie^n + omega_en^n) x v^n - g^n)`` (eq. 18-20).
         With ``local``, ``t`` is counted from the start of each ``piece``
-        (:meth:`evaluate_local`, also for ``tau_lo``).
+        (:meth:`evaluate_local`, also for ``tau_lo``).  ``truth`` (TruthRFU, optional):
+        the truth at ``t`` to use instead of evaluating it (e.g. :meth:`dead_reckoned`).
         """
-        tr = self.evaluate_local(t, piece, tau_lo) if local else self.evaluate(t, piece)
+        if truth is not None:
+            tr = truth
+        else:
+            tr = self.evaluate_local(t, piece, tau_lo) if local else self.evaluate(t, piece)
         w_ie = earth.earth_rate_n(tr.lat) if self.earth_rate else np.zeros((len(tr.t), 3))
         w_en = earth.transport_rate_n(tr.lat, tr.h, tr.v_n)
         g_n = earth.gravity_n(tr.lat, tr.h, self.gravity_model)
