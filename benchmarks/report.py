@@ -28,10 +28,16 @@ def summary(rows, checks, data=None):
     data = data or {}
     lines = [f"skipped: {s}" for s in data.get("skipped", ())]
     for cmd, d in data.get("scaling", {}).items():
+        net = "n/a" if d["time_exponent"] is None else f"{d['time_exponent']:.3f}"
         lines.append(f"growth exponent trajgen {cmd}: memory {d['memory_exponent']:.3f} "
                      f"(target ~0: {'met' if d['memory_target_met'] else 'NOT met'}), time "
-                     f"{d['time_exponent']:.3f} (target 1.0 +- 0.1: "
-                     f"{'met' if d['time_target_met'] else 'NOT met'})")
+                     f"{net} of the work, less the fixed {d['fixed_time_s']:.2f} s (target "
+                     f"1.0 +- 0.1: {'met' if d['time_target_met'] else 'NOT met'}), "
+                     f"{d['time_exponent_raw']:.3f} raw")
+    if "startup" in data and "latency_by_scenario_s" in data["startup"]:
+        for kind, lat in data["startup"]["latency_by_scenario_s"].items():
+            lines.append(f"generator start-up, {kind}: " + ", ".join(
+                f"{v:.2f} s ({d} s scenario)" for d, v in lat.items()))
     if "end_to_end" in data:
         e = data["end_to_end"]
         lines.append(f"end to end: trajgen generate {e['ours_s']:.2f} s vs rosbags "

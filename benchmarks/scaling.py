@@ -12,6 +12,15 @@ with the duration, 1 for time linear in it. Each row's ``ours`` is the longest r
 ``baseline`` the shortest (memory) or the shortest scaled linearly to the longest duration
 (time), so a ratio of 1 is the target (flat memory, linear time).
 
+A command's own time is a fixed cost (reading the scenario or the bag's index, setting up the
+stream, the writer, the first use of a library) plus the work that grows with the duration.
+On short runs the fixed cost bends the fit below 1 although the work is linear, so the time
+exponent is fitted twice: on the raw times (``time_exponent_raw``), and on the times less the
+fixed cost (``time_exponent``, the growth of the work, what the target is about), the fixed
+cost measured as the own time of the same command on a :data:`FIXED_S` run of the same
+scenario (best of :data:`FIXED_REPEAT`).  Both are printed and in the JSON, with the fixed
+costs.
+
 End to end: ``trajgen generate`` of a scenario at 1 kHz to mcap (a subprocess, its own wall
 time) against a plain rosbags ``Writer`` writing the same number of messages on the same
 topics in the same time order, pre-serialized (one message of each topic from our bag,
@@ -32,6 +41,9 @@ from benchmarks.common import Row
 #: Durations of the scaling runs [min] at 100 Hz.
 QUICK_MINUTES = (0.5, 1.0, 2.0, 4.0, 8.0)
 FULL_MINUTES = (4.0, 8.0, 16.0, 32.0, 64.0)
+#: Duration [s] of the run whose own time is the fixed cost of each command, and its repeats.
+FIXED_S = 2.0
+FIXED_REPEAT = 3
 #: Targets of the growth exponents: memory ~0 (below this), time 1.0 +- 0.1.
 MEMORY_EXPONENT_MAX = 0.1
 TIME_EXPONENT = (0.9, 1.1)
@@ -145,6 +157,35 @@ def _remove_tree(path):
     shutil.rmtree(path, ignore_errors=True)
 
 
+def _fixed_costs(tmp, commands):
+    """Own time [s] of each command on a :data:`FIXED_S` run (best of :data:`FIXED_REPEAT`)."""
+    folder = Path(tmp) / "fixed"
+    folder.mkdir()
+    scenario = folder / "scaling.yaml"
+    scenario.write_text(scenario_text(FIXED_S), encoding="utf-8")
+    cmds = _commands(folder, scenario)
+    fixed = {}
+    for c in commands:
+        best = None
+        for _ in range(FIXED_REPEAT):
+            _remove_tree(folder / {"generate": "gen", "ins": "ins"}.get(c, "none"))
+            _, own, _, _ = run_measured(cmds[c], folder)
+            best = own if best is None else min(best, own)
+        fixed[c] = best
+    return fixed
+
+
+def net_exponent(minutes, times, fixed):
+    """
+    Growth exponent of ``times - fixed`` (the work that grows with the duration), or None
+    when a run is not longer than the fixed cost (the fit would be of noise).
+    """
+    net = [t - fixed for t in times]
+    if min(net) <= 0.0:
+        return None
+    return growth_exponent(minutes, net)
+
+
 def bench_scaling(quick, rows, data, commands=("generate", "ins", "compare")):
     """Peak RSS and time of each command at each duration; exponents in ``data``."""
     minutes = QUICK_MINUTES if quick else FULL_MINUTES
@@ -171,17 +212,24 @@ def bench_scaling(quick, rows, data, commands=("generate", "ins", "compare")):
             for p in folder.iterdir():          # a long run's bags are large: free the disk
                 if p.is_dir():
                     _remove_tree(p)
+        fixed = _fixed_costs(tmp, commands)
     out = {}
     span = minutes[-1] / minutes[0]
     for c, rs in runs.items():
         d = [r["minutes"] for r in rs]
+        times = [r["time_s"] for r in rs]
         mem = growth_exponent(d, [r["peak_rss_mb"] for r in rs])
-        tim = growth_exponent(d, [r["time_s"] for r in rs])
+        raw = growth_exponent(d, times)
+        tim = net_exponent(d, times, fixed[c])
         out[c] = {"runs": rs, "memory_exponent": mem, "time_exponent": tim,
+                  "time_exponent_raw": raw, "fixed_time_s": fixed[c],
+                  "fixed_run_s": FIXED_S,
                   "memory_target_met": mem <= MEMORY_EXPONENT_MAX,
-                  "time_target_met": TIME_EXPONENT[0] <= tim <= TIME_EXPONENT[1]}
+                  "time_target_met": (tim is not None
+                                      and TIME_EXPONENT[0] <= tim <= TIME_EXPONENT[1])}
         first, last = rs[0], rs[-1]
         label = "trajgen generate --ideal" if c == "generate" else f"trajgen {c}"
+        net = "n/a (a run not longer than the fixed cost)" if tim is None else f"{tim:.2f}"
         rows.append(Row("scaling", f"{label} peak RSS, {last['minutes']:g} vs "
                         f"{first['minutes']:g} min", last["peak_rss_mb"], first["peak_rss_mb"],
                         "MB", False,
@@ -190,12 +238,17 @@ def bench_scaling(quick, rows, data, commands=("generate", "ins", "compare")):
         rows.append(Row("scaling", f"{label} time, {last['minutes']:g} vs "
                         f"{first['minutes']:g} min", last["time_s"],
                         first["time_s"] * last["minutes"] / first["minutes"], "s", False,
-                        f"100 Hz; growth exponent {tim:.2f} over {span:g}x (target "
-                        f"{TIME_EXPONENT[0]:g}..{TIME_EXPONENT[1]:g}); baseline: the shortest "
-                        "scaled linearly"))
+                        f"100 Hz; growth exponent of the work {net} over {span:g}x (target "
+                        f"{TIME_EXPONENT[0]:g}..{TIME_EXPONENT[1]:g}; own time less the fixed "
+                        f"cost {fixed[c]:.2f} s, the own time of a {FIXED_S:g} s run), "
+                        f"{raw:.2f} of the raw own time; baseline: the shortest scaled "
+                        "linearly"))
         points = ", ".join("%g min %.0f MB %.2f s" % (r["minutes"], r["peak_rss_mb"], r["time_s"])
                            for r in rs)
-        print(f"scaling {label}: memory exponent {mem:.3f}, time exponent {tim:.3f} ({points})")
+        net_p = "n/a" if tim is None else f"{tim:.3f}"
+        print(f"scaling {label}: memory exponent {mem:.3f}, time exponent {net_p} of the work "
+              f"(own time less the fixed cost {fixed[c]:.2f} s of a {FIXED_S:g} s run), "
+              f"{raw:.3f} of the raw own time ({points})")
     data["scaling"] = out
 
 

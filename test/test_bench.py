@@ -196,6 +196,15 @@ def test_pyins_absent_skips_with_the_install_line(monkeypatch, capsys):
         assert f"skipped: {s}" in out
 
 
+def test_net_exponent_subtracts_the_fixed_cost():
+    from benchmarks.scaling import net_exponent
+    x = [1.0, 2.0, 4.0, 8.0, 16.0]
+    # a fixed cost of 5 plus linear work: raw exponent well below 1, the work's exactly 1
+    assert net_exponent(x, [5.0 + 0.3 * v for v in x], 5.0) == pytest.approx(1.0, abs=1e-12)
+    assert net_exponent(x, [5.0 + 0.3 * v for v in x], 0.0) < 0.6
+    assert net_exponent(x, [5.0 + 0.3 * v for v in x], 5.3) is None     # nothing left to fit
+
+
 def test_growth_exponent_on_synthetic_data():
     from benchmarks.scaling import growth_exponent
     x = [1.0, 2.0, 4.0, 8.0, 16.0]
@@ -247,6 +256,13 @@ def test_scaling_e2e_and_startup_rows(quick_run):
         assert d["memory_exponent"] == pytest.approx(scaling.growth_exponent(
             [r["minutes"] for r in d["runs"]], [r["peak_rss_mb"] for r in d["runs"]]), abs=1e-12)
         assert f"growth exponent trajgen {cmd}: memory" in quick_run["stdout"]
+        # the time exponent twice: raw, and of the work (the own time less the fixed cost)
+        times = [r["time_s"] for r in d["runs"]]
+        assert d["time_exponent_raw"] == pytest.approx(scaling.growth_exponent(
+            [r["minutes"] for r in d["runs"]], times), abs=1e-12)
+        assert 0.0 < d["fixed_time_s"] and d["fixed_run_s"] == scaling.FIXED_S
+        assert d["time_exponent"] == scaling.net_exponent(
+            [r["minutes"] for r in d["runs"]], times, d["fixed_time_s"])
     e2e = doc["data"]["end_to_end"]
     assert e2e["imu_samples"] == int(scaling.E2E_QUICK_S * 1000)
     assert e2e["messages"] > 3 * e2e["imu_samples"]
@@ -254,6 +270,10 @@ def test_scaling_e2e_and_startup_rows(quick_run):
     st = doc["data"]["startup"]
     assert set(st["latency_s"]) == {"30", "480"}
     assert "generator first message, 480 vs 30 s scenario" in names
+    assert set(st["latency_by_scenario_s"]) == {"coning", "hold"}
+    assert st["latency_by_scenario_s"]["coning"] == st["latency_s"]
+    assert set(st["latency_by_scenario_s"]["hold"]) == {"30", "480"}
+    assert "generator first message, hold, 480 vs 30 s scenario" in names
 
 
 def test_unknown_row_group_is_one_line_exit_2(capsys):

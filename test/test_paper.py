@@ -189,9 +189,13 @@ def test_traditional_inversion_diverges_in_velocity_under_coning(cache):
 def test_run_writes_tables_figures_and_readme(tmp_path):
     out = tmp_path / "paper"
     log = io.StringIO()
+    calls = []
     rc = paper.run(out, imu_rate_hz=50.0, tables=(1, 5), flattery_rates_hz=(10.0,), workers=2,
-                   stream=log)
+                   stream=log, progress=lambda n, total=None: calls.append((n, total)))
     assert rc == 0
+    # the progress: 0 of the two jobs (tables 1/5; the flattery table with table 2's data),
+    # then one step as each is done
+    assert calls == [(0, 2), (1, 2), (1, 2)]
     for name in ("README.md", "inversion.csv", "ins.csv", "flattery.csv", "table1_inversion.png",
                  "table5_ins.png", "flattery.png"):
         assert (out / name).is_file() and (out / name).stat().st_size > 0, name
@@ -214,9 +218,33 @@ def test_run_writes_tables_figures_and_readme(tmp_path):
     assert "| 5 | turning | three_sample |" in text
     assert "(c) flattery" in log and f"wrote      {out / 'README.md'}" in log
     # a second run into the same folder replaces the files
+    calls.clear()
     assert paper.run(out, imu_rate_hz=50.0, tables=(5,), flattery_rates_hz=(), plots=False,
-                     workers=1, stream=io.StringIO()) == 0
+                     workers=1, stream=io.StringIO(),
+                     progress=lambda n, total=None: calls.append((n, total))) == 0
     assert "| 1 |" not in (out / "README.md").read_text()
+    assert calls == [(0, 1), (1, 1)]
+
+
+def test_cli_paper_shows_the_progress_bar_on_a_terminal(tmp_path, monkeypatch):
+    """``trajgen paper`` counts its jobs on the offline commands' bar (here one small job)."""
+    from test_write_stream import _Terminal
+    from trajgen_ros.apps import progress as prog
+    real = paper.run
+
+    def small(output, *, imu_rate_hz, progress):
+        return real(output, imu_rate_hz=imu_rate_hz, tables=(5,), flattery_rates_hz=(),
+                    plots=False, workers=1, stream=io.StringIO(), progress=progress)
+    monkeypatch.setattr(paper, "run", small)
+    term = _Terminal()
+    monkeypatch.setattr(prog.sys, "stderr", term)
+    monkeypatch.setattr(prog, "PROGRESS_DELAY_S", 0.0)
+    assert cli.main(["paper", "-o", str(tmp_path / "p"), "--imu-rate", "50"]) == 0
+    assert "paper:" in term.text and "job" in term.text, term.text
+    # not a terminal: nothing on stderr
+    monkeypatch.setattr(prog.sys, "stderr", io.StringIO())
+    assert cli.main(["paper", "-o", str(tmp_path / "q"), "--imu-rate", "50"]) == 0
+    assert prog.sys.stderr.getvalue() == ""
 
 
 def test_run_bad_input(tmp_path):

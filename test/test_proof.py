@@ -24,10 +24,31 @@ PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
 
 @pytest.fixture(scope="module")
 def out(tmp_path_factory):
+    """The quick proof, run with a terminal on stderr and no progress delay."""
+    from test_write_stream import _Terminal
+    from trajgen_ros.apps import progress as prog
     d = tmp_path_factory.mktemp("proof")
     (d / "keep.txt").write_text("an existing file")   # an existing non-empty folder is written into
-    assert cli.main(["proof", "-o", str(d), "--quick"]) == 0
+    term = _Terminal()
+    with pytest.MonkeyPatch.context() as mp:
+        mp.setattr(prog.sys, "stderr", term)
+        mp.setattr(prog, "PROGRESS_DELAY_S", 0.0)
+        assert cli.main(["proof", "-o", str(d), "--quick"]) == 0
+    (d / "stderr.txt").write_text(term.text)
     return d
+
+
+def test_cli_proof_shows_the_progress_bar_on_a_terminal(out):
+    text = (out / "stderr.txt").read_text()
+    assert "proof:" in text and "row" in text, text
+
+
+def test_proof_rows_report_progress_per_row():
+    calls = []
+    rows = proof.proof_rows(rates_hz=(100.0,), algorithms=("single_sample",), quick=True,
+                            progress=lambda n, total=None: calls.append((n, total)))
+    assert len(rows) == 2                                   # coning and sculling
+    assert calls == [(0, 2), (1, 2), (1, 2)]
 
 
 @pytest.fixture(scope="module")

@@ -392,12 +392,14 @@ def cmd_reindex(args):
 
 def cmd_paper(args):
     from trajgen_ros.apps import paper
-    return paper.run(args.output, imu_rate_hz=args.imu_rate)
+    with Progress("paper", "job") as progress:
+        return paper.run(args.output, imu_rate_hz=args.imu_rate, progress=progress)
 
 
 def cmd_proof(args):
     from trajgen_ros.apps import proof
-    return proof.run(args.output, quick=args.quick)
+    with Progress("proof", "row") as progress:
+        return proof.run(args.output, quick=args.quick, progress=progress)
 
 
 def cmd_montecarlo(args):

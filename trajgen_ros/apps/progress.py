@@ -1,6 +1,7 @@
 """
-The progress bar of the offline commands (``trajgen generate``, ``ins``, ``compare``): tqdm
-on stderr, on a terminal only, and only once a command has run a few seconds.
+The progress bar of the offline commands (``trajgen generate``, ``ins``, ``compare``,
+``paper``, ``proof``): tqdm on stderr, on a terminal only, and only once a command has run a
+few seconds.
 """
 
 import sys

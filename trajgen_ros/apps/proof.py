@@ -285,7 +285,7 @@ def _coning_n(algorithm, rate, seconds):
 
 
 def proof_rows(*, rates_hz=RATES_HZ, algorithms=tuple(ALGORITHMS), quick=False,
-               alpha=ALPHA, omega=OMEGA, accel=ACCEL):
+               alpha=ALPHA, omega=OMEGA, accel=ACCEL, progress=None):
     """
     Measure every algorithm on both motions at every rate.
 
@@ -299,6 +299,9 @@ def proof_rows(*, rates_hz=RATES_HZ, algorithms=tuple(ALGORITHMS), quick=False,
         Shorter runs (the test suite's setting).
     alpha, omega, accel : float
         Motion parameters [rad], [rad/s], [m/s^2] (module constants by default).
+    progress : callable, optional
+        ``progress(n, total)``: 0 of the number of rows first, then 1 per row measured
+        (``apps.progress.Progress``).
 
     Returns
     -------
@@ -312,6 +315,9 @@ def proof_rows(*, rates_hz=RATES_HZ, algorithms=tuple(ALGORITHMS), quick=False,
                 or not (math.isfinite(rate) and rate > 0):
             raise InputError("rates_hz", "must be finite numbers > 0", rate)
         _sculling_stride(algorithms[0], omega, 1.0 / rate, cycles)
+    total = 2 * len(algorithms) * len(rates_hz)
+    step = progress if progress is not None else (lambda n, total=None: None)
+    step(0, total)
     rows = []
     for alg in algorithms:
         n_per = ALGORITHMS[alg].n
@@ -324,6 +330,7 @@ def proof_rows(*, rates_hz=RATES_HZ, algorithms=tuple(ALGORITHMS), quick=False,
                 coning.coning_drift_exact(alg, alpha, omega, h), "exact",
                 coning.coning_drift_o2(alg, alpha, omega, h),
                 coning_floor(alg, alpha, omega, h, n)))
+            step(1, total)
     for alg in algorithms:
         n_per = ALGORITHMS[alg].n
         for rate in rates_hz:
@@ -336,6 +343,7 @@ def proof_rows(*, rates_hz=RATES_HZ, algorithms=tuple(ALGORITHMS), quick=False,
                                             second_order_rotation=True), "exact",
                 coning.sculling_drift_o2(alg, alpha, accel, omega, h),
                 sculling_floor(alg, alpha, omega, accel, h, second_order=True, cycles=cycles)))
+            step(1, total)
     return rows
 
 
@@ -493,7 +501,7 @@ def plot_motion(path, rows, motion, *, curve_points, alpha=ALPHA, omega=OMEGA, a
 
 # ----------------------------------------------------------------------------- command
 
-def run(output_dir, *, quick=False, stream=None):
+def run(output_dir, *, quick=False, stream=None, progress=None):
     """
     ``trajgen proof -o DIR [--quick]``: measure, write ``proof.csv``, ``proof.md`` and the
     figures ``coning.png``, ``sculling.png`` into ``output_dir``, print the table.
@@ -501,14 +509,16 @@ def run(output_dir, *, quick=False, stream=None):
     An existing folder is written into (files of the same names replaced), as ``paper``;
     an existing file or an unwritable folder is an :class:`InputError` (``--output``).
     ``quick``: shorter runs, :data:`QUICK_RATES_HZ` and fewer analytic curve points (the
-    test suite's setting).  Returns the exit status 0.
+    test suite's setting).  ``progress(n, total)``: the rows measured
+    (:func:`proof_rows`).  Returns the exit status 0.
     """
     import sys
 
     from trajgen_ros.apps.paper.runner import _prepare_output
     out = _prepare_output(output_dir, "--output")
     stream = sys.stdout if stream is None else stream
-    rows = proof_rows(rates_hz=QUICK_RATES_HZ if quick else RATES_HZ, quick=quick)
+    rows = proof_rows(rates_hz=QUICK_RATES_HZ if quick else RATES_HZ, quick=quick,
+                      progress=progress)
     write_csv(out / "proof.csv", rows)
     text = _summary(rows, ALPHA, OMEGA, ACCEL)
     (out / "proof.md").write_text(text, encoding="utf-8")

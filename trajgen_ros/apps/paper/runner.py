@@ -109,17 +109,27 @@ def _merge_preds(parts):
     return out
 
 
-def _run_parts(jobs, workers):
-    """Run ``_work`` for every job, in up to ``workers`` forked processes."""
+def _run_parts(jobs, workers, progress=None):
+    """
+    Run ``_work`` for every job, in up to ``workers`` forked processes; the parts in the
+    order of ``jobs``.  ``progress(n, total)``: 0 of ``len(jobs)`` first, then 1 per job done.
+    """
     import multiprocessing as mp
+    step = progress if progress is not None else (lambda n, total=None: None)
+    step(0, len(jobs))
     if workers > 1 and len(jobs) > 1 and "fork" in mp.get_all_start_methods():
-        from concurrent.futures import ProcessPoolExecutor
+        from concurrent.futures import ProcessPoolExecutor, as_completed
         with ProcessPoolExecutor(max_workers=min(workers, len(jobs)),
                                  mp_context=mp.get_context("fork")) as pool:
             futures = [pool.submit(_work, *job) for job in jobs]
+            for _ in as_completed(futures):
+                step(1, len(jobs))
             parts = [f.result() for f in futures]
     else:
-        parts = [_work(*job) for job in jobs]
+        parts = []
+        for job in jobs:
+            parts.append(_work(*job))
+            step(1, len(jobs))
     for p in parts:
         if p.error:
             exc = InputError(p.error[0], p.error[1], p.error[2], show_value=False)
@@ -129,7 +139,7 @@ def _run_parts(jobs, workers):
 
 
 def run(output_dir, *, imu_rate_hz=100.0, tables=INVERSION_TABLES + INS_TABLES,
-        flattery_rates_hz=None, plots=True, workers=None, stream=None):
+        flattery_rates_hz=None, plots=True, workers=None, stream=None, progress=None):
     """
     Reproduce the paper's experiments into ``output_dir``.
 
@@ -153,6 +163,9 @@ def run(output_dir, *, imu_rate_hz=100.0, tables=INVERSION_TABLES + INS_TABLES,
         1: everything in this process.
     stream : file, optional
         Where the tables and paths are printed (default stdout).
+    progress : callable, optional
+        ``progress(n, total)``: called with 0 and the number of table groups (jobs) before
+        the work, then with 1 as each job is done (``apps.progress.Progress``).
 
     Returns
     -------
@@ -180,7 +193,7 @@ def run(output_dir, *, imu_rate_hz=100.0, tables=INVERSION_TABLES + INS_TABLES,
         fl = flat_rates if FLATTERY_TABLE in group else ()
         if sel or fl:
             jobs.append((sel, rate, fl, out, plots))
-    parts = _run_parts(jobs, int(workers))
+    parts = _run_parts(jobs, int(workers), progress)
     order = {t: i for i, t in enumerate(INVERSION_TABLES + INS_TABLES)}
     inv_runs = sorted((r for p in parts for r in p.inv_runs), key=lambda r: order[r.table])
     ins_runs = sorted((r for p in parts for r in p.ins_runs), key=lambda r: order[r.table])
