@@ -184,3 +184,25 @@ def test_altitude_of_a_lazy_piece_fails_when_reached_after_complete_windows(monk
     n = sum(len(w.imu.t) for w in got)
     assert np.array_equal(np.concatenate([w.imu.t for w in got]), np.arange(1, n + 1) / 10.0)
     assert 200.0 < got[-1].t_end <= found
+
+
+def test_trajgen_generate_reports_a_late_altitude_violation_in_one_line(tmp_path, monkeypatch,
+                                                                       capsys):
+    """Exit 2 with the one line, like every bad input; the bag folder is not left behind."""
+    import yaml
+
+    from trajgen_ros.apps import cli
+    _lazy(monkeypatch, chunk=37, keep=4)
+    data = {"name": "late_climb", "origin": {"lat_deg": 45.0, "lon_deg": 10.0, "h_m": 100.0},
+            "imu_rate_hz": 10, "truth_rate_hz": 10, "initial": {"speed_mps": 300.0},
+            "imu_errors": "ideal",
+            "segments": [{"type": "hold", "duration_s": 200.0},
+                         {"type": "pitch", "pitch_deg": 80, "pitch_rate_dps": 10,
+                          "height_change_m": 2e5}]}
+    sc = tmp_path / "climb.yaml"
+    sc.write_text(yaml.safe_dump(data))
+    assert cli.main(["generate", str(sc), "-o", str(tmp_path / "bag")]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and err[0].startswith("trajgen: error: segments[1] (pitch"), err
+    assert " at t = " in err[0] and "the altitude reaches" in err[0]
+    assert not (tmp_path / "bag").exists()
