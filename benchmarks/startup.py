@@ -29,7 +29,7 @@ from benchmarks.scaling import scenario_text
 #: Durations [s] (quick / default).
 QUICK_DURATIONS_S = (30.0, 480.0)
 FULL_DURATIONS_S = (600.0, 3600.0, 36000.0)
-#: The scenarios, by name: ``coning`` is the scaling rows' (:func:`~benchmarks.scaling.scenario_text`).
+#: The scenarios, by name (``coning``: :func:`~benchmarks.scaling.scenario_text`).
 KINDS = ("coning", "hold")
 TARGET_S = 2.0
 #: Starts per scenario and duration (default mode; quick: 1).

@@ -55,11 +55,11 @@ def _windows(stream, window_s):
 def test_lazy_position_gives_the_same_run_bit_for_bit(monkeypatch):
     sc = load_scenario(SCENARIOS / "default.yaml")
     model = parse_error_model(EVERY_TERM)
-    monkeypatch.setattr(position_mod, "CHUNK_CELLS", 37)      # the same runs both ways
+    monkeypatch.setattr(position_mod, "CHUNK_CELLS", 11)      # the same runs both ways
     eager = open_stream(sc, error_model=model, seed=3, block_samples=BLOCK)
     assert eager.trajectory.position_up_front
     ref = _windows(eager, 7.0)
-    _lazy(monkeypatch)
+    _lazy(monkeypatch, chunk=11)
     lazy = open_stream(sc, error_model=model, seed=3, block_samples=BLOCK)
     assert not lazy.trajectory.position_up_front
     assert lazy.trajectory.segment_spans() == eager.trajectory.segment_spans()
@@ -68,10 +68,14 @@ def test_lazy_position_gives_the_same_run_bit_for_bit(monkeypatch):
     for k in ref:
         assert np.array_equal(got[k], ref[k]), k
     # and evaluated again in any order (runs evicted, solved again from their start)
+    lazy.trajectory.keep_span(0.0)                              # 2 runs kept per piece
     t = np.linspace(0.0, lazy.trajectory.duration, 2001)[::-1]
     a, b = eager.trajectory.evaluate(t), lazy.trajectory.evaluate(t)
     for f in ("lat", "lon", "h", "v_n", "mat_bn"):
         assert np.array_equal(getattr(a, f), getattr(b, f)), f
+    positions = [lazy.trajectory.position_of(j) for j in range(len(lazy.trajectory.pieces))]
+    assert all(p.solved for p in positions)
+    assert any(p.solves > p.solved_runs for p in positions)      # some run solved again
 
 
 def test_lazy_covariances_within_the_bound_of_the_dead_reckoned_position(monkeypatch):

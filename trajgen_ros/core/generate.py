@@ -142,6 +142,7 @@ class GenerationStream:
         self.n_imu = trajectory.sample_count(scenario.imu_rate_hz)
         self.n_truth = trajectory.sample_count(scenario.truth_rate_hz) + 1
         self._ratio = int(round(scenario.imu_rate_hz / scenario.truth_rate_hz))
+        trajectory.keep_span(self.block_samples * self.dt)   # a block's position at a time
         self._with_errors = not (self.ideal or error_model.is_ideal)
         if self._with_errors:
             self.gyro_var, self.accel_var = self._output_variance()

@@ -34,8 +34,9 @@ MAX_CELLS = 1_000_000
 MAX_ITER = 60
 #: Cells solved together (bounds the working memory of a long piece).
 CHUNK_CELLS = 8192
-#: Solved runs of :data:`CHUNK_CELLS` cells kept per piece (a run costs 400 bytes a cell).
-KEEP_CHUNKS = 4
+#: Solved runs of :data:`CHUNK_CELLS` cells kept per piece at least (400 bytes a cell); more
+#: when a span of time asked for together covers more (:meth:`PiecePosition.keep_span`).
+KEEP_CHUNKS = 2
 
 def _integral_weights(p):
     """``int_{-1}^{1} T_j ds``: ``2 / (1 - j^2)`` for even j, 0 for odd j."""
@@ -68,8 +69,9 @@ class PiecePosition:
     run before it (each run starts from the end of the one before).  The solution is the
     same bit for bit whatever the order of the requests: a run's result depends only on
     its start displacement, which is kept (3 numbers a run) once known.  At most
-    :data:`KEEP_CHUNKS` solved runs are kept; an evicted run asked for again is solved again
-    from its kept start, to the same bits -- the memory of a long piece stays bounded.
+    :attr:`keep` solved runs are kept (:data:`KEEP_CHUNKS`, or :meth:`keep_span`); an
+    evicted run asked for again is solved again from its kept start, to the same bits -- the
+    memory of a long piece stays bounded.
 
     Parameters
     ----------
@@ -91,9 +93,23 @@ class PiecePosition:
         self.chunk_cells = CHUNK_CELLS
         self.n_chunks = -(-self.n_cells // self.chunk_cells)
         self.iterations = 0
+        #: runs solved, counting each solve again of an evicted run
+        self.solves = 0
+        self.keep = KEEP_CHUNKS
         self._on_solved = on_solved
         self._starts = [np.zeros(3)]        # displacement at the start of each run known
         self._cache = OrderedDict()         # run -> (coef (n, POINTS, 3), anchors (n + 1, 3))
+
+    def keep_span(self, seconds):
+        """
+        Keep at least the runs that ``seconds`` of the piece can touch, plus one (a reader
+        going forward a span at a time, which may come back within it, solves no run
+        twice).
+        """
+        run_s = self.chunk_cells * self.cell
+        self.keep = max(KEEP_CHUNKS, int(math.ceil(float(seconds) / run_s)) + 2)
+        while len(self._cache) > self.keep:
+            self._cache.popitem(last=False)
 
     @property
     def solved_runs(self):
@@ -138,7 +154,7 @@ class PiecePosition:
     def _keep(self, c, value):
         self._cache[c] = value
         self._cache.move_to_end(c)
-        while len(self._cache) > KEEP_CHUNKS:
+        while len(self._cache) > self.keep:
             self._cache.popitem(last=False)
 
     def _solve(self, c):
@@ -168,6 +184,7 @@ class PiecePosition:
             if np.all(moved <= 2.0 * np.finfo(float).eps * np.abs(d).max(axis=(0, 1))):
                 break
         self.iterations = max(self.iterations, it)
+        self.solves += 1
         return coef, anchors
 
     def sol(self, tau):

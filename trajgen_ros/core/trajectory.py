@@ -116,6 +116,7 @@ class Trajectory:
         self.segment_of_piece = []
         self._positions = []        # PiecePosition of pieces 0 .. len - 1, made in order
         self._where = []            # each piece's label for the plausibility messages
+        self._span_s = None         # see keep_span
         state = State(scenario.euler0, scenario.v0_n, scenario.lat0, scenario.lon0, scenario.h0)
         t = 0.0
         cells = 0
@@ -154,7 +155,7 @@ class Trajectory:
         The position solution of piece ``j`` (:class:`.position.PiecePosition`), made on
         first use: it starts where piece ``j - 1`` ends, so the pieces before it are
         solved first, in order.  Its runs of cells are solved on first use too, each
-        checked against the altitude bound when solved (:meth:`_check_altitude`).
+        checked against the altitude bound when solved (:meth:`_altitude_check`).
         """
         while len(self._positions) <= j:
             i = len(self._positions)
@@ -162,7 +163,20 @@ class Trajectory:
                     else self._positions[i - 1].end())
             self._positions.append(PiecePosition(self.pieces[i], pos0,
                                                  on_solved=self._altitude_check(i)))
+            if self._span_s is not None:
+                self._positions[-1].keep_span(self._span_s)
         return self._positions[j]
+
+    def keep_span(self, seconds):
+        """
+        Keep the solved position of at least ``seconds`` of every piece
+        (:meth:`.position.PiecePosition.keep_span`): a generation stream evaluates the run a
+        computation block at a time, several times over the block, so that none of its
+        position runs is solved twice; the memory held is that of a block, not of the run.
+        """
+        self._span_s = float(seconds)
+        for p in self._positions:
+            p.keep_span(self._span_s)
 
     def end_position(self, j):
         """Latitude, longitude [rad] and height [m] (3,) at the end of piece ``j``."""
