@@ -16,6 +16,8 @@ solved on first use, piece by piece and run of cells by run of cells, in order.
   before any output as before.
 """
 
+import pickle
+
 import numpy as np
 import pytest
 
@@ -153,6 +155,10 @@ def test_opening_solves_no_position_and_the_first_window_only_its_runs(monkeypat
     assert pos.solved_runs == 0                                 # nothing before a window
     next(stream.windows(1.0))
     assert 1 <= pos.solved_runs <= runs + 1, (pos.solved_runs, runs)
+    # a lazy trajectory pickles (e.g. to a worker process) and goes on solving there
+    copy = pickle.loads(pickle.dumps(stream.trajectory))
+    t = np.linspace(0.0, 600.0, 301)
+    assert np.array_equal(copy.evaluate(t).lat, stream.trajectory.evaluate(t).lat)
 
 
 def _climb(**top):

@@ -70,6 +70,32 @@ class _PendingState(State):
     h = property(lambda self: float(self._position()[2]))
 
 
+class _AltitudeCheck:
+    """``on_solved`` of piece ``j``'s position (:meth:`Trajectory._altitude_check`)."""
+
+    def __init__(self, trajectory, j):
+        self.trajectory, self.j = trajectory, j
+
+    def __call__(self, position, first, last):
+        traj = self.trajectory
+        pc, where = traj.pieces[self.j], traj._where[self.j]
+        tau = np.linspace(0.0, pc.T, traj.PLAUSIBILITY_POINTS)
+        cell = np.clip(np.floor(tau / position.cell).astype(int), 0, position.n_cells - 1)
+        mine = (cell >= first) & (cell < last)
+        if not np.any(mine):
+            return
+        h = position.sol(tau[mine])[2]
+        lo, hi = PLAUSIBLE["h_m"]
+        bad = (h < lo) | (h > hi) | ~np.isfinite(h)
+        if np.any(bad):
+            late = ("" if traj._building else
+                    f" at t = {pc.t0 + float(tau[mine][bad][0]):.6g} s (found when the "
+                    "generation reached it: the output before it is complete)")
+            raise InputError(where, f"the altitude reaches {float(h[bad][0]):.6g} m, "
+                             f"outside the plausibility bounds [{lo:g}, {hi:g}] m{late} "
+                             "(README, 'Scenario reference')", None, show_value=False)
+
+
 @dataclass
 class TruthRFU:
     """Truth at times ``t`` in the internal RFU body frame (see :meth:`Trajectory.evaluate`)."""
@@ -235,25 +261,7 @@ class Trajectory:
         whose position is solved up front (:attr:`position_up_front`), else when the
         generation reaches it.  A violation names the segment and, found late, the time.
         """
-        pc, where = self.pieces[j], self._where[j]
-        tau = np.linspace(0.0, pc.T, self.PLAUSIBILITY_POINTS)
-
-        def check(position, first, last):
-            cell = np.clip(np.floor(tau / position.cell).astype(int), 0, position.n_cells - 1)
-            mine = (cell >= first) & (cell < last)
-            if not np.any(mine):
-                return
-            h = position.sol(tau[mine])[2]
-            lo, hi = PLAUSIBLE["h_m"]
-            bad = (h < lo) | (h > hi) | ~np.isfinite(h)
-            if np.any(bad):
-                late = ("" if self._building else
-                        f" at t = {pc.t0 + float(tau[mine][bad][0]):.6g} s (found when the "
-                        "generation reached it: the output before it is complete)")
-                raise InputError(where, f"the altitude reaches {float(h[bad][0]):.6g} m, "
-                                 f"outside the plausibility bounds [{lo:g}, {hi:g}] m{late} "
-                                 "(README, 'Scenario reference')", None, show_value=False)
-        return check
+        return _AltitudeCheck(self, j)
 
     # ------------------------------------------------------------------ evaluate
     def piece_index(self, t):
