@@ -189,7 +189,7 @@ def net_exponent(minutes, times, fixed):
 def bench_scaling(quick, rows, data, commands=("generate", "ins", "compare")):
     """Peak RSS and time of each command at each duration; exponents in ``data``."""
     minutes = QUICK_MINUTES if quick else FULL_MINUTES
-    repeat = 2 if quick else 1          # short runs are the noisy ones: the best of two
+    repeat = 2 if quick else 3          # the best of the repeats: the machine is shared
     runs = {c: [] for c in commands}
     with tempfile.TemporaryDirectory(prefix="trajgen_scaling_") as tmp:
         for mins in minutes:

@@ -199,6 +199,7 @@ class GenerationStream:
                 t = np.arange(j_a, j_b) / self.truth_rate_hz
                 truth = self.trajectory.states(t)
             yield _Block(k_a, k_b, ideal, out, j_a, j_b, truth)
+            ideal = out = truth = None      # not held while the next block is computed
 
     def _carries_state(self):
         inc = IncrementStream(self.trajectory, self.imu_rate_hz, self.inversion)
@@ -279,10 +280,13 @@ class GenerationStream:
         pending = []
         for index in range(start_index, n_win):
             k_a, k_b = index * w, min((index + 1) * w, self.n_imu)
+            while pending and pending[0].k_b <= k_a:     # done with: freed before the next
+                pending.pop(0)
             while not pending or pending[-1].k_b < k_b:
                 block = next(blocks)
                 if block.truth is not None:
                     pending.append(block)
+                block = None
             while pending[0].k_b <= k_a:
                 pending.pop(0)
             yield self._window(index, k_a, k_b, pending)
@@ -293,8 +297,9 @@ class GenerationStream:
         t = np.arange(k_a + 1, k_b + 1) / self.imu_rate_hz
 
         def cat(get):
+            # copies, not views: a window kept by its reader does not keep its block alive
             arrays = [get(p)[lo:hi] for p, lo, hi in parts]
-            return arrays[0] if len(arrays) == 1 else np.concatenate(arrays)
+            return arrays[0].copy() if len(arrays) == 1 else np.concatenate(arrays)
 
         ideal = ImuSamples(t=t, dt=self.dt, dtheta=cat(lambda p: p.ideal[0]),
                            dv=cat(lambda p: p.ideal[1]))
@@ -316,7 +321,7 @@ class GenerationStream:
 
 
 def _slice_nav(nav, sl):
-    return NavStates(**{f: getattr(nav, f)[sl] for f in _NAV_FIELDS})
+    return NavStates(**{f: getattr(nav, f)[sl].copy() for f in _NAV_FIELDS})
 
 
 def _concat_nav(parts):
