@@ -6,9 +6,10 @@ Peak RSS and time per duration: ``trajgen generate --ideal``, then ``trajgen ins
 1, 2, 4, 8 min at 100 Hz; default: 4 .. 64 min). Peak RSS is the command's ``ru_maxrss``
 (``os.wait4`` in a small launcher); time is the command's own wall time (interpreter and
 library start-up excluded: a constant that would bend the fit; each command runs once untimed
-first, so numba's cache and the files are warm). A least-squares line through ``(log duration,
-log y)`` gives the growth exponent (:func:`growth_exponent`): ~0 for memory that does not grow
-with the duration, 1 for time linear in it. Each row's ``ours`` is the longest run and its
+first, so numba's cache and the files are warm; then the best of 3 runs, quick: 2). A
+least-squares line through ``(log duration, log y)`` gives the growth exponent
+(:func:`growth_exponent`): ~0 for memory that does not grow with the duration, 1 for time
+linear in it. Each row's ``ours`` is the longest run and its
 ``baseline`` the shortest (memory) or the shortest scaled linearly to the longest duration
 (time), so a ratio of 1 is the target (flat memory, linear time).
 

@@ -297,9 +297,13 @@ class GenerationStream:
         t = np.arange(k_a + 1, k_b + 1) / self.imu_rate_hz
 
         def cat(get):
-            # copies, not views: a window kept by its reader does not keep its block alive
-            arrays = [get(p)[lo:hi] for p, lo, hi in parts]
-            return arrays[0].copy() if len(arrays) == 1 else np.concatenate(arrays)
+            # copies of parts of blocks, not views: a window kept by its reader does not
+            # keep its block alive
+            if len(parts) == 1:
+                p, lo, hi = parts[0]
+                whole = get(p)
+                return whole if (lo, hi) == (0, len(whole)) else whole[lo:hi].copy()
+            return np.concatenate([get(p)[lo:hi] for p, lo, hi in parts])
 
         ideal = ImuSamples(t=t, dt=self.dt, dtheta=cat(lambda p: p.ideal[0]),
                            dv=cat(lambda p: p.ideal[1]))
@@ -321,6 +325,9 @@ class GenerationStream:
 
 
 def _slice_nav(nav, sl):
+    """Rows ``sl`` of ``nav``: ``nav`` itself when that is all of it, else copies."""
+    if sl.indices(len(nav.t))[:2] == (0, len(nav.t)):
+        return nav
     return NavStates(**{f: getattr(nav, f)[sl].copy() for f in _NAV_FIELDS})
 
 
