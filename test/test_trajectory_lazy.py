@@ -157,6 +157,12 @@ def test_opening_solves_no_position_and_the_first_window_only_its_runs(monkeypat
     assert 1 <= pos.solved_runs <= runs + 1, (pos.solved_runs, runs)
     # a lazy trajectory pickles (e.g. to a worker process) and goes on solving there
     copy = pickle.loads(pickle.dumps(stream.trajectory))
+    # the whole stream: every run solved once (the runs of a block are kept while it is
+    # computed), and no more runs held than a block spans, plus two
+    for _ in stream.windows(20.0):
+        pass
+    assert pos.solves == pos.solved_runs == pos.n_chunks
+    assert pos.kept_runs <= pos.keep == runs + 2 < pos.n_chunks
     t = np.linspace(0.0, 600.0, 301)
     assert np.array_equal(copy.evaluate(t).lat, stream.trajectory.evaluate(t).lat)
 

@@ -112,6 +112,11 @@ class PiecePosition:
             self._cache.popitem(last=False)
 
     @property
+    def kept_runs(self):
+        """Solved runs held in memory now (at most :attr:`keep`)."""
+        return len(self._cache)
+
+    @property
     def solved_runs(self):
         """Runs solved so far (each once; the first ``solved_runs`` of the piece)."""
         return len(self._starts) - 1
