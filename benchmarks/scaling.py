@@ -16,11 +16,13 @@ linear in it. Each row's ``ours`` is the longest run and its
 A command's own time is a fixed cost (reading the scenario or the bag's index, setting up the
 stream, the writer, the first use of a library) plus the work that grows with the duration.
 On short runs the fixed cost bends the fit below 1 although the work is linear, so the time
-exponent is fitted twice: on the raw times (``time_exponent_raw``), and on the times less the
-fixed cost (``time_exponent``, the growth of the work, what the target is about), the fixed
-cost measured as the own time of the same command on a :data:`FIXED_S` run of the same
-scenario (best of :data:`FIXED_REPEAT`).  Both are printed and in the JSON, with the fixed
-costs.
+exponent is fitted on the raw own times (``time_exponent_raw``, what a user waits) and on the
+work: the command's CPU time (user + system of the whole process, each the best of the
+repeats) less that of the same command on a :data:`FIXED_S` run of the same scenario (best of
+:data:`FIXED_REPEAT`) -- ``time_exponent``, what the target is about.  CPU time, not the wall:
+on a shared machine the wall time of a minute-long run carries whatever else ran then, and
+that bends the fit either way.  The own time less its fixed part is in the JSON too
+(``time_exponent_wall_net``); all are printed, with the fixed costs.
 
 End to end: ``trajgen generate`` of a scenario at 1 kHz to mcap (a subprocess, its own wall
 time) against a plain rosbags ``Writer`` writing the same number of messages on the same
@@ -119,12 +121,15 @@ _LAUNCHER = ("import os, sys\n"
              "    os.execvp(sys.argv[2], sys.argv[2:])\n"
              "_, status, usage = os.wait4(pid, 0)\n"
              "with open(sys.argv[1], 'w') as f:\n"
-             "    f.write(f'{usage.ru_maxrss} {os.waitstatus_to_exitcode(status)}')\n")
+             "    f.write(f'{usage.ru_maxrss} {os.waitstatus_to_exitcode(status)} '\n"
+             "            f'{usage.ru_utime + usage.ru_stime!r}')\n")
 
 
-def run_measured(argv, cwd, timeout_s=3600.0):
+def run_measured(argv, cwd, timeout_s=3600.0, *, cpu=False):
     """
-    Run ``argv``; returns ``(peak RSS [MB], own time [s], wall [s], stdout)``.
+    Run ``argv``; returns ``(peak RSS [MB], own time [s], wall [s], stdout)``, and with
+    ``cpu`` the command's CPU time [s] (user + system, all its threads, the whole process)
+    after them.
 
     Peak RSS is the command's ``ru_maxrss`` (see :data:`_LAUNCHER`).  Own time is the
     ``bench own time`` line (:func:`trajgen_command`), else the wall.  Raises RuntimeError
@@ -138,11 +143,13 @@ def run_measured(argv, cwd, timeout_s=3600.0):
                               stdin=subprocess.DEVNULL, timeout=timeout_s)
         wall = time.perf_counter() - t0
         text = proc.stdout.decode(errors="replace")
-        maxrss_kb, status = (result.read_text().split() if result.exists() else (0, -1))
+        maxrss_kb, status, cpu_s = (result.read_text().split() if result.exists()
+                                    else (0, -1, 0.0))
     if proc.returncode != 0 or int(status) != 0:
         raise RuntimeError(f"{' '.join(argv)} failed ({status}): {text[-2000:]}")
     own = _TIME_LINE.search(text)
-    return int(maxrss_kb) / 1024.0, float(own.group(1)) if own else wall, wall, text
+    out = (int(maxrss_kb) / 1024.0, float(own.group(1)) if own else wall, wall, text)
+    return out + (float(cpu_s),) if cpu else out
 
 
 def _commands(folder, scenario):
@@ -159,7 +166,10 @@ def _remove_tree(path):
 
 
 def _fixed_costs(tmp, commands):
-    """Own time [s] of each command on a :data:`FIXED_S` run (best of :data:`FIXED_REPEAT`)."""
+    """
+    Own time and CPU time [s] of each command on a :data:`FIXED_S` run (each the best of
+    :data:`FIXED_REPEAT`): ``{command: (own, cpu)}``.
+    """
     folder = Path(tmp) / "fixed"
     folder.mkdir()
     scenario = folder / "scaling.yaml"
@@ -167,12 +177,13 @@ def _fixed_costs(tmp, commands):
     cmds = _commands(folder, scenario)
     fixed = {}
     for c in commands:
-        best = None
+        own, cpu = [], []
         for _ in range(FIXED_REPEAT):
             _remove_tree(folder / {"generate": "gen", "ins": "ins"}.get(c, "none"))
-            _, own, _, _ = run_measured(cmds[c], folder)
-            best = own if best is None else min(best, own)
-        fixed[c] = best
+            _, o, _, _, u = run_measured(cmds[c], folder, cpu=True)
+            own.append(o)
+            cpu.append(u)
+        fixed[c] = (min(own), min(cpu))
     return fixed
 
 
@@ -200,15 +211,17 @@ def bench_scaling(quick, rows, data, commands=("generate", "ins", "compare")):
             scenario.write_text(scenario_text(60.0 * mins), encoding="utf-8")
             cmds = _commands(folder, scenario)
             for c in commands:
-                best = None
+                kept = []
                 # the first duration runs once more, untimed: numba's cache, the OS's files
                 for k in range((mins == minutes[0]) + repeat):
                     if k:                   # the command writes a new bag each time
                         _remove_tree(folder / {"generate": "gen", "ins": "ins"}.get(c, "none"))
-                    rss, own, wall, _ = run_measured(cmds[c], folder)
-                    if k >= (mins == minutes[0]) and (best is None or own < best["time_s"]):
-                        best = {"minutes": mins, "peak_rss_mb": rss, "time_s": own,
-                                "wall_s": wall}
+                    rss, own, wall, _, cpu = run_measured(cmds[c], folder, cpu=True)
+                    if k >= (mins == minutes[0]):
+                        kept.append((own, rss, wall, cpu))
+                own, rss, wall, _ = min(kept)           # the run of the best own time
+                best = {"minutes": mins, "peak_rss_mb": rss, "time_s": own, "wall_s": wall,
+                        "cpu_s": min(x[3] for x in kept)}      # the best CPU time
                 runs[c].append(best)
             for p in folder.iterdir():          # a long run's bags are large: free the disk
                 if p.is_dir():
@@ -219,11 +232,14 @@ def bench_scaling(quick, rows, data, commands=("generate", "ins", "compare")):
     for c, rs in runs.items():
         d = [r["minutes"] for r in rs]
         times = [r["time_s"] for r in rs]
+        fixed_own, fixed_cpu = fixed[c]
         mem = growth_exponent(d, [r["peak_rss_mb"] for r in rs])
         raw = growth_exponent(d, times)
-        tim = net_exponent(d, times, fixed[c])
+        wall_net = net_exponent(d, times, fixed_own)
+        tim = net_exponent(d, [r["cpu_s"] for r in rs], fixed_cpu)
         out[c] = {"runs": rs, "memory_exponent": mem, "time_exponent": tim,
-                  "time_exponent_raw": raw, "fixed_time_s": fixed[c],
+                  "time_exponent_raw": raw, "time_exponent_wall_net": wall_net,
+                  "fixed_time_s": fixed_own, "fixed_cpu_s": fixed_cpu,
                   "fixed_run_s": FIXED_S,
                   "memory_target_met": mem <= MEMORY_EXPONENT_MAX,
                   "time_target_met": (tim is not None
@@ -240,16 +256,17 @@ def bench_scaling(quick, rows, data, commands=("generate", "ins", "compare")):
                         f"{first['minutes']:g} min", last["time_s"],
                         first["time_s"] * last["minutes"] / first["minutes"], "s", False,
                         f"100 Hz; growth exponent of the work {net} over {span:g}x (target "
-                        f"{TIME_EXPONENT[0]:g}..{TIME_EXPONENT[1]:g}; own time less the fixed "
-                        f"cost {fixed[c]:.2f} s, the own time of a {FIXED_S:g} s run), "
-                        f"{raw:.2f} of the raw own time; baseline: the shortest scaled "
-                        "linearly"))
-        points = ", ".join("%g min %.0f MB %.2f s" % (r["minutes"], r["peak_rss_mb"], r["time_s"])
-                           for r in rs)
+                        f"{TIME_EXPONENT[0]:g}..{TIME_EXPONENT[1]:g}; CPU time less the "
+                        f"{fixed_cpu:.2f} s of a {FIXED_S:g} s run), {raw:.2f} of the raw own "
+                        "time; baseline: the shortest scaled linearly"))
+        points = ", ".join("%g min %.0f MB %.2f s (CPU %.2f s)" % (
+            r["minutes"], r["peak_rss_mb"], r["time_s"], r["cpu_s"]) for r in rs)
         net_p = "n/a" if tim is None else f"{tim:.3f}"
+        wall_p = "n/a" if wall_net is None else f"{wall_net:.3f}"
         print(f"scaling {label}: memory exponent {mem:.3f}, time exponent {net_p} of the work "
-              f"(own time less the fixed cost {fixed[c]:.2f} s of a {FIXED_S:g} s run), "
-              f"{raw:.3f} of the raw own time ({points})")
+              f"(CPU time less the {fixed_cpu:.2f} s of a {FIXED_S:g} s run; of the own time "
+              f"less its {fixed_own:.2f} s: {wall_p}), {raw:.3f} of the raw own time "
+              f"({points})")
     data["scaling"] = out
 
 

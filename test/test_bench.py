@@ -235,6 +235,11 @@ def test_run_measured_reports_the_childs_peak_rss(tmp_path):
     rss_small, own_small, wall_small, _ = run_measured(small, tmp_path)
     assert rss_big >= 300.0 > rss_small, (rss_big, rss_small)
     assert own == 0.5 and own_small == wall_small > 0.0
+    # and the child's CPU time: a busy loop of 0.3 s CPU reports at least that
+    busy = [sys.executable, "-c", "import time\nt = time.process_time()\n"
+            "while time.process_time() - t < 0.3: pass"]
+    *_, cpu = run_measured(busy, tmp_path, cpu=True)
+    assert cpu >= 0.3, cpu
     with pytest.raises(RuntimeError, match="failed"):
         run_measured([sys.executable, "-c", "raise SystemExit(3)"], tmp_path)
 
@@ -261,7 +266,11 @@ def test_scaling_e2e_and_startup_rows(quick_run):
         assert d["time_exponent_raw"] == pytest.approx(scaling.growth_exponent(
             [r["minutes"] for r in d["runs"]], times), abs=1e-12)
         assert 0.0 < d["fixed_time_s"] and d["fixed_run_s"] == scaling.FIXED_S
+        assert 0.0 < d["fixed_cpu_s"]
         assert d["time_exponent"] == scaling.net_exponent(
+            [r["minutes"] for r in d["runs"]], [r["cpu_s"] for r in d["runs"]],
+            d["fixed_cpu_s"])
+        assert d["time_exponent_wall_net"] == scaling.net_exponent(
             [r["minutes"] for r in d["runs"]], times, d["fixed_time_s"])
     e2e = doc["data"]["end_to_end"]
     assert e2e["imu_samples"] == int(scaling.E2E_QUICK_S * 1000)
