@@ -9,9 +9,9 @@ library start-up excluded: a constant that would bend the fit; each command runs
 first, so numba's cache and the files are warm; then the best of 3 runs, quick: 2). A
 least-squares line through ``(log duration, log y)`` gives the growth exponent
 (:func:`growth_exponent`): ~0 for memory that does not grow with the duration, 1 for time
-linear in it. Each row's ``ours`` is the longest run and its
-``baseline`` the shortest (memory) or the shortest scaled linearly to the longest duration
-(time), so a ratio of 1 is the target (flat memory, linear time).
+linear in it. Each row's ``ours`` is the longest run and its ``baseline`` the shortest
+(memory) or the shortest scaled linearly to the longest duration (time), so a ratio of 1 is
+the target (flat memory, linear time).
 
 A command's own time is a fixed cost (reading the scenario or the bag's index, setting up the
 stream, the writer, the first use of a library) plus the work that grows with the duration.
@@ -23,6 +23,13 @@ repeats) less that of the same command on a :data:`FIXED_S` run of the same scen
 on a shared machine the wall time of a minute-long run carries whatever else ran then, and
 that bends the fit either way.  The own time less its fixed part is in the JSON too
 (``time_exponent_wall_net``); all are printed, with the fixed costs.
+
+The peak RSS of ``trajgen generate`` is that of one computation block of the generator
+(``core.generate.BLOCK_SAMPLES`` IMU samples, 10.9 min at 100 Hz, computed at once) plus the
+writer's buffers: a run shorter than about three blocks has a smaller peak, so the 4 and 8 min
+runs (less than one block) bend its memory fit upwards although the peak of what Python
+allocates no longer grows from about 32 min on (tracemalloc); the RSS still creeps up a few
+MB per hour beyond that, outside Python's allocations (the C allocator's heap).
 
 End to end: ``trajgen generate`` of a scenario at 1 kHz to mcap (a subprocess, its own wall
 time) against a plain rosbags ``Writer`` writing the same number of messages on the same
