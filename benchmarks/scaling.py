@@ -6,11 +6,30 @@ Peak RSS and time per duration: ``trajgen generate --ideal``, then ``trajgen ins
 1, 2, 4, 8 min at 100 Hz; default: 4 .. 64 min). Peak RSS is the command's ``ru_maxrss``
 (``os.wait4`` in a small launcher); time is the command's own wall time (interpreter and
 library start-up excluded: a constant that would bend the fit; each command runs once untimed
-first, so numba's cache and the files are warm). A least-squares line through ``(log duration,
-log y)`` gives the growth exponent (:func:`growth_exponent`): ~0 for memory that does not grow
-with the duration, 1 for time linear in it. Each row's ``ours`` is the longest run and its
-``baseline`` the shortest (memory) or the shortest scaled linearly to the longest duration
-(time), so a ratio of 1 is the target (flat memory, linear time).
+first, so numba's cache and the files are warm; then the best of 3 runs, quick: 2). A
+least-squares line through ``(log duration, log y)`` gives the growth exponent
+(:func:`growth_exponent`): ~0 for memory that does not grow with the duration, 1 for time
+linear in it. Each row's ``ours`` is the longest run and its ``baseline`` the shortest
+(memory) or the shortest scaled linearly to the longest duration (time), so a ratio of 1 is
+the target (flat memory, linear time).
+
+A command's own time is a fixed cost (reading the scenario or the bag's index, setting up the
+stream, the writer, the first use of a library) plus the work that grows with the duration.
+On short runs the fixed cost bends the fit below 1 although the work is linear, so the time
+exponent is fitted on the raw own times (``time_exponent_raw``, what a user waits) and on the
+work: the command's CPU time (user + system of the whole process, each the best of the
+repeats) less that of the same command on a :data:`FIXED_S` run of the same scenario (best of
+:data:`FIXED_REPEAT`) -- ``time_exponent``, what the target is about.  CPU time, not the wall:
+on a shared machine the wall time of a minute-long run carries whatever else ran then, and
+that bends the fit either way.  The own time less its fixed part is in the JSON too
+(``time_exponent_wall_net``); all are printed, with the fixed costs.
+
+The peak RSS of ``trajgen generate`` is that of one computation block of the generator
+(``core.generate.BLOCK_SAMPLES`` IMU samples, 10.9 min at 100 Hz, computed at once) plus the
+writer's buffers: a run shorter than about three blocks has a smaller peak, so the 4 and 8 min
+runs (less than one block) bend its memory fit upwards although the peak of what Python
+allocates no longer grows from about 32 min on (tracemalloc); the RSS still creeps up a few
+MB per hour beyond that, outside Python's allocations (the C allocator's heap).
 
 End to end: ``trajgen generate`` of a scenario at 1 kHz to mcap (a subprocess, its own wall
 time) against a plain rosbags ``Writer`` writing the same number of messages on the same
@@ -32,6 +51,9 @@ from benchmarks.common import Row
 #: Durations of the scaling runs [min] at 100 Hz.
 QUICK_MINUTES = (0.5, 1.0, 2.0, 4.0, 8.0)
 FULL_MINUTES = (4.0, 8.0, 16.0, 32.0, 64.0)
+#: Duration [s] of the run whose own time is the fixed cost of each command, and its repeats.
+FIXED_S = 2.0
+FIXED_REPEAT = 3
 #: Targets of the growth exponents: memory ~0 (below this), time 1.0 +- 0.1.
 MEMORY_EXPONENT_MAX = 0.1
 TIME_EXPONENT = (0.9, 1.1)
@@ -106,12 +128,15 @@ _LAUNCHER = ("import os, sys\n"
              "    os.execvp(sys.argv[2], sys.argv[2:])\n"
              "_, status, usage = os.wait4(pid, 0)\n"
              "with open(sys.argv[1], 'w') as f:\n"
-             "    f.write(f'{usage.ru_maxrss} {os.waitstatus_to_exitcode(status)}')\n")
+             "    f.write(f'{usage.ru_maxrss} {os.waitstatus_to_exitcode(status)} '\n"
+             "            f'{usage.ru_utime + usage.ru_stime!r}')\n")
 
 
-def run_measured(argv, cwd, timeout_s=3600.0):
+def run_measured(argv, cwd, timeout_s=3600.0, *, cpu=False):
     """
-    Run ``argv``; returns ``(peak RSS [MB], own time [s], wall [s], stdout)``.
+    Run ``argv``; returns ``(peak RSS [MB], own time [s], wall [s], stdout)``, and with
+    ``cpu`` the command's CPU time [s] (user + system, all its threads, the whole process)
+    after them.
 
     Peak RSS is the command's ``ru_maxrss`` (see :data:`_LAUNCHER`).  Own time is the
     ``bench own time`` line (:func:`trajgen_command`), else the wall.  Raises RuntimeError
@@ -125,11 +150,13 @@ def run_measured(argv, cwd, timeout_s=3600.0):
                               stdin=subprocess.DEVNULL, timeout=timeout_s)
         wall = time.perf_counter() - t0
         text = proc.stdout.decode(errors="replace")
-        maxrss_kb, status = (result.read_text().split() if result.exists() else (0, -1))
+        maxrss_kb, status, cpu_s = (result.read_text().split() if result.exists()
+                                    else (0, -1, 0.0))
     if proc.returncode != 0 or int(status) != 0:
         raise RuntimeError(f"{' '.join(argv)} failed ({status}): {text[-2000:]}")
     own = _TIME_LINE.search(text)
-    return int(maxrss_kb) / 1024.0, float(own.group(1)) if own else wall, wall, text
+    out = (int(maxrss_kb) / 1024.0, float(own.group(1)) if own else wall, wall, text)
+    return out + (float(cpu_s),) if cpu else out
 
 
 def _commands(folder, scenario):
@@ -145,10 +172,43 @@ def _remove_tree(path):
     shutil.rmtree(path, ignore_errors=True)
 
 
+def _fixed_costs(tmp, commands):
+    """
+    Own time and CPU time [s] of each command on a :data:`FIXED_S` run (each the best of
+    :data:`FIXED_REPEAT`): ``{command: (own, cpu)}``.
+    """
+    folder = Path(tmp) / "fixed"
+    folder.mkdir()
+    scenario = folder / "scaling.yaml"
+    scenario.write_text(scenario_text(FIXED_S), encoding="utf-8")
+    cmds = _commands(folder, scenario)
+    fixed = {}
+    for c in commands:
+        own, cpu = [], []
+        for _ in range(FIXED_REPEAT):
+            _remove_tree(folder / {"generate": "gen", "ins": "ins"}.get(c, "none"))
+            _, o, _, _, u = run_measured(cmds[c], folder, cpu=True)
+            own.append(o)
+            cpu.append(u)
+        fixed[c] = (min(own), min(cpu))
+    return fixed
+
+
+def net_exponent(minutes, times, fixed):
+    """
+    Growth exponent of ``times - fixed`` (the work that grows with the duration), or None
+    when a run is not longer than the fixed cost (the fit would be of noise).
+    """
+    net = [t - fixed for t in times]
+    if min(net) <= 0.0:
+        return None
+    return growth_exponent(minutes, net)
+
+
 def bench_scaling(quick, rows, data, commands=("generate", "ins", "compare")):
     """Peak RSS and time of each command at each duration; exponents in ``data``."""
     minutes = QUICK_MINUTES if quick else FULL_MINUTES
-    repeat = 2 if quick else 1          # short runs are the noisy ones: the best of two
+    repeat = 2 if quick else 3          # the best of the repeats: the machine is shared
     runs = {c: [] for c in commands}
     with tempfile.TemporaryDirectory(prefix="trajgen_scaling_") as tmp:
         for mins in minutes:
@@ -158,30 +218,42 @@ def bench_scaling(quick, rows, data, commands=("generate", "ins", "compare")):
             scenario.write_text(scenario_text(60.0 * mins), encoding="utf-8")
             cmds = _commands(folder, scenario)
             for c in commands:
-                best = None
+                kept = []
                 # the first duration runs once more, untimed: numba's cache, the OS's files
                 for k in range((mins == minutes[0]) + repeat):
                     if k:                   # the command writes a new bag each time
                         _remove_tree(folder / {"generate": "gen", "ins": "ins"}.get(c, "none"))
-                    rss, own, wall, _ = run_measured(cmds[c], folder)
-                    if k >= (mins == minutes[0]) and (best is None or own < best["time_s"]):
-                        best = {"minutes": mins, "peak_rss_mb": rss, "time_s": own,
-                                "wall_s": wall}
+                    rss, own, wall, _, cpu = run_measured(cmds[c], folder, cpu=True)
+                    if k >= (mins == minutes[0]):
+                        kept.append((own, rss, wall, cpu))
+                own, rss, wall, _ = min(kept)           # the run of the best own time
+                best = {"minutes": mins, "peak_rss_mb": rss, "time_s": own, "wall_s": wall,
+                        "cpu_s": min(x[3] for x in kept)}      # the best CPU time
                 runs[c].append(best)
             for p in folder.iterdir():          # a long run's bags are large: free the disk
                 if p.is_dir():
                     _remove_tree(p)
+        fixed = _fixed_costs(tmp, commands)
     out = {}
     span = minutes[-1] / minutes[0]
     for c, rs in runs.items():
         d = [r["minutes"] for r in rs]
+        times = [r["time_s"] for r in rs]
+        fixed_own, fixed_cpu = fixed[c]
         mem = growth_exponent(d, [r["peak_rss_mb"] for r in rs])
-        tim = growth_exponent(d, [r["time_s"] for r in rs])
+        raw = growth_exponent(d, times)
+        wall_net = net_exponent(d, times, fixed_own)
+        tim = net_exponent(d, [r["cpu_s"] for r in rs], fixed_cpu)
         out[c] = {"runs": rs, "memory_exponent": mem, "time_exponent": tim,
+                  "time_exponent_raw": raw, "time_exponent_wall_net": wall_net,
+                  "fixed_time_s": fixed_own, "fixed_cpu_s": fixed_cpu,
+                  "fixed_run_s": FIXED_S,
                   "memory_target_met": mem <= MEMORY_EXPONENT_MAX,
-                  "time_target_met": TIME_EXPONENT[0] <= tim <= TIME_EXPONENT[1]}
+                  "time_target_met": (tim is not None
+                                      and TIME_EXPONENT[0] <= tim <= TIME_EXPONENT[1])}
         first, last = rs[0], rs[-1]
         label = "trajgen generate --ideal" if c == "generate" else f"trajgen {c}"
+        net = "n/a (a run not longer than the fixed cost)" if tim is None else f"{tim:.2f}"
         rows.append(Row("scaling", f"{label} peak RSS, {last['minutes']:g} vs "
                         f"{first['minutes']:g} min", last["peak_rss_mb"], first["peak_rss_mb"],
                         "MB", False,
@@ -190,12 +262,18 @@ def bench_scaling(quick, rows, data, commands=("generate", "ins", "compare")):
         rows.append(Row("scaling", f"{label} time, {last['minutes']:g} vs "
                         f"{first['minutes']:g} min", last["time_s"],
                         first["time_s"] * last["minutes"] / first["minutes"], "s", False,
-                        f"100 Hz; growth exponent {tim:.2f} over {span:g}x (target "
-                        f"{TIME_EXPONENT[0]:g}..{TIME_EXPONENT[1]:g}); baseline: the shortest "
-                        "scaled linearly"))
-        points = ", ".join("%g min %.0f MB %.2f s" % (r["minutes"], r["peak_rss_mb"], r["time_s"])
-                           for r in rs)
-        print(f"scaling {label}: memory exponent {mem:.3f}, time exponent {tim:.3f} ({points})")
+                        f"100 Hz; growth exponent of the work {net} over {span:g}x (target "
+                        f"{TIME_EXPONENT[0]:g}..{TIME_EXPONENT[1]:g}; CPU time less the "
+                        f"{fixed_cpu:.2f} s of a {FIXED_S:g} s run), {raw:.2f} of the raw own "
+                        "time; baseline: the shortest scaled linearly"))
+        points = ", ".join("%g min %.0f MB %.2f s (CPU %.2f s)" % (
+            r["minutes"], r["peak_rss_mb"], r["time_s"], r["cpu_s"]) for r in rs)
+        net_p = "n/a" if tim is None else f"{tim:.3f}"
+        wall_p = "n/a" if wall_net is None else f"{wall_net:.3f}"
+        print(f"scaling {label}: memory exponent {mem:.3f}, time exponent {net_p} of the work "
+              f"(CPU time less the {fixed_cpu:.2f} s of a {FIXED_S:g} s run; of the own time "
+              f"less its {fixed_own:.2f} s: {wall_p}), {raw:.3f} of the raw own time "
+              f"({points})")
     data["scaling"] = out
 
 

@@ -123,7 +123,10 @@ class GenerationStream:
         (``Trajectory.rates_and_force``) at ``M = min(n_imu, VARIANCE_POINTS)`` evenly
         spaced interval midpoints (:meth:`~.errors.ImuErrorModel.output_variance_from_rates`:
         the midpoint values differ from the mean increments by ``O(dt^2)``, and M below
-        ``n_imu`` adds the error of an M-point rule for the run mean).
+        ``n_imu`` adds the error of an M-point rule for the run mean).  The position there
+        is the solution when it was solved up front (``Trajectory.position_up_front``, a
+        short run), else its trapezoid dead reckoning on the midpoints
+        (``Trajectory.dead_reckoned``: no position is solved before the first window).
     block_samples : IMU samples per computation block (:data:`BLOCK_SAMPLES`).
     gnss : core.gnss.GnssConfig or None
         The scenario's GNSS receiver; its outputs come with the windows
@@ -150,6 +153,7 @@ class GenerationStream:
         self.n_imu = trajectory.sample_count(scenario.imu_rate_hz)
         self.n_truth = trajectory.sample_count(scenario.truth_rate_hz) + 1
         self._ratio = int(round(scenario.imu_rate_hz / scenario.truth_rate_hz))
+        trajectory.keep_span(self.block_samples * self.dt)   # a block's position at a time
         self._with_errors = not (self.ideal or error_model.is_ideal)
         #: core.gnss.GnssConfig of the run's receiver, or None (checked against the IMU rate)
         self.gnss = scenario.gnss
@@ -174,11 +178,15 @@ class GenerationStream:
             i = (np.arange(count, dtype=np.int64) * n) // count       # intervals, from 0
             t_mid = (2 * i + 1) / (2.0 * self.imu_rate_hz)
             from .sensor import sensor_model
+            traj = self.trajectory
+            # a long run's position is solved only as the windows reach it: here the
+            # trapezoid dead reckoning on the midpoints stands in for it
+            truth = None if traj.position_up_front else traj.dead_reckoned(t_mid)
             sensor = sensor_model(self.scenario, self.seed)
             if sensor is None:
-                om, f, _ = self.trajectory.rates_and_force(t_mid)
+                om, f, _ = traj.rates_and_force(t_mid, truth=truth)
             else:       # the mounted IMU's rate and force (imu_link)
-                om, f = sensor.rates_and_force(self.trajectory, t_mid)
+                om, f = sensor.rates_and_force(traj, t_mid, truth=truth)
             rate, force = rfu_to_flu(om), rfu_to_flu(f)
         return m.output_variance_from_rates(rate, force, dt=self.dt,
                                             duration=self.n_imu * self.dt)
@@ -217,6 +225,7 @@ class GenerationStream:
                 truth = self.trajectory.states(t)
             gnss = None if receiver is None else receiver.block(k_a, k_b, truth=b >= first)
             yield _Block(k_a, k_b, ideal, out, j_a, j_b, truth, gnss)
+            ideal = out = truth = gnss = None      # not held while the next block is computed
 
     def _carries_state(self):
         inc = IncrementStream(self.trajectory, self.imu_rate_hz, self.inversion)
@@ -298,10 +307,13 @@ class GenerationStream:
         pending = []
         for index in range(start_index, n_win):
             k_a, k_b = index * w, min((index + 1) * w, self.n_imu)
+            while pending and pending[0].k_b <= k_a:     # done with: freed before the next
+                pending.pop(0)
             while not pending or pending[-1].k_b < k_b:
                 block = next(blocks)
                 if block.truth is not None:
                     pending.append(block)
+                block = None
             while pending[0].k_b <= k_a:
                 pending.pop(0)
             yield self._window(index, k_a, k_b, pending)
@@ -312,8 +324,13 @@ class GenerationStream:
         t = np.arange(k_a + 1, k_b + 1) / self.imu_rate_hz
 
         def cat(get):
-            arrays = [get(p)[lo:hi] for p, lo, hi in parts]
-            return arrays[0] if len(arrays) == 1 else np.concatenate(arrays)
+            # copies of parts of blocks, not views: a window kept by its reader does not
+            # keep its block alive
+            if len(parts) == 1:
+                p, lo, hi = parts[0]
+                whole = get(p)
+                return whole if (lo, hi) == (0, len(whole)) else whole[lo:hi].copy()
+            return np.concatenate([get(p)[lo:hi] for p, lo, hi in parts])
 
         ideal = ImuSamples(t=t, dt=self.dt, dtheta=cat(lambda p: p.ideal[0]),
                            dv=cat(lambda p: p.ideal[1]))
@@ -340,7 +357,10 @@ class GenerationStream:
 
 
 def _slice_nav(nav, sl):
-    return NavStates(**{f: getattr(nav, f)[sl] for f in _NAV_FIELDS})
+    """Rows ``sl`` of ``nav``: ``nav`` itself when that is all of it, else copies."""
+    if sl.indices(len(nav.t))[:2] == (0, len(nav.t)):
+        return nav
+    return NavStates(**{f: getattr(nav, f)[sl].copy() for f in _NAV_FIELDS})
 
 
 def _concat_nav(parts):

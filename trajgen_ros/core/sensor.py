@@ -332,10 +332,12 @@ class SensorModel:
         b = self.boundary(om, edges)
         return b[1:] - b[:-1]
 
-    def rates_and_force(self, traj, t, piece=None):
+    def rates_and_force(self, traj, t, piece=None, *, truth=None):
         """
         Pointwise ideal gyro rate and specific force of the mounted IMU (S1, S2 / S5), RFU
-        labels.  ``alpha_ib^b`` from :func:`angular_acceleration_rfu`.
+        labels.  ``alpha_ib^b`` from :func:`angular_acceleration_rfu`.  ``truth``: the
+        base_link truth at ``t`` to use instead of evaluating it
+        (``Trajectory.rates_and_force``; the angular acceleration still evaluates ``traj``).
 
         Returns
         -------
@@ -343,7 +345,7 @@ class SensorModel:
             [rad/s], [m/s^2].
         """
         t = np.atleast_1d(np.asarray(t, dtype=float))
-        om, f, _ = traj.rates_and_force(t, piece)
+        om, f, _ = traj.rates_and_force(t, piece, truth=truth)
         c, r, rd, rdd, w = self.motion(t)
         if self._lever:
             alpha = angular_acceleration_rfu(traj, t, piece)
