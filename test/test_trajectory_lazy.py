@@ -80,16 +80,28 @@ def test_lazy_position_gives_the_same_run_bit_for_bit(monkeypatch):
     assert any(p.solves > p.solved_runs for p in positions)      # some run solved again
 
 
-def test_lazy_covariances_within_the_bound_of_the_dead_reckoned_position(monkeypatch):
+#: A lever arm and a rotation: the mounted IMU's covariance set-up (alpha x r included).
+MOUNT = {"lever_arm_m": [0.8, -0.5, 0.3], "rpy_deg": [10.0, -20.0, 135.0]}
+
+
+@pytest.mark.parametrize("mount", [None, MOUNT], ids=["base_link", "mounted"])
+def test_lazy_covariances_within_the_bound_of_the_dead_reckoned_position(monkeypatch, mount):
     """
     Only the deterministic terms (the covariance is then their run mean square alone): the
     lazy run evaluates them with the dead-reckoned position, which moves the specific force
     by the change of gravity, ``|dg| <= 3.1e-6 |dh| + 0.06 |dlat|`` (m/s^2 per m and per
     rad, normal gravity), and the rate by the change of the earth and transport rates,
     relatively ``<= |dlat| + |dh| / R``; a mean square moves by at most twice the relative
-    change (plus the rounding of a mean over n points, n eps).
+    change (plus the rounding of a mean over n points, n eps).  Mounted, the angular
+    acceleration of ``alpha x r`` also holds the position over its cell: it leaves out the
+    change of the earth and transport rates with the position, at most
+    ``(omega_ie + 2 v / R) v / R`` [rad/s^2], times ``|r|`` in the specific force.
     """
     sc = load_scenario(SCENARIOS / "default.yaml")
+    if mount is not None:
+        import yaml
+        data = yaml.safe_load((SCENARIOS / "default.yaml").read_text(encoding="utf-8"))
+        sc = parse_scenario(dict(data, imu_mount=mount))
     det = {s: {k: v for k, v in EVERY_TERM[s].items()
                if k in ("scale_factor_ppm", "misalignment_urad", "g_sensitivity_deg_h_g")}
            for s in EVERY_TERM}
@@ -103,11 +115,27 @@ def test_lazy_covariances_within_the_bound_of_the_dead_reckoned_position(monkeyp
     rel_f = (3.1e-6 * d_h + 0.06 * d_lat) / 9.7
     rel_w = d_lat + d_h / earth.A
     rounding = eager.n_imu * np.finfo(float).eps
-    for e, g, rel in ((eager.gyro_var, lazy.gyro_var, max(rel_f, rel_w)),
-                      (eager.accel_var, lazy.accel_var, rel_f)):
+    checks = [(eager.gyro_var, lazy.gyro_var, max(rel_f, rel_w))]
+    if mount is None:
+        checks.append((eager.accel_var, lazy.accel_var, rel_f))
+    for e, g, rel in checks:
         print("lazy covariance: relative difference", np.abs(g / e - 1.0), "bound",
               2.0 * rel + rounding)
         assert np.all(np.abs(g - e) <= (2.0 * rel + rounding) * e), (g, e)
+    if mount is not None:
+        # per axis: var_i = mean(e_i^2), e = (K - I) f, so |d var_i| <= 2 sqrt(var_i)
+        # ||K - I|| |df| (+ its square); |df| the gravity change above plus |r| times the
+        # angular acceleration left out, plus omega x (omega x r) at the moved earth rate
+        v = np.linalg.norm(ex.v_n, axis=1).max() / earth.A
+        w = np.linalg.norm(ex.omega_nb_b, axis=1).max() + earth.OMEGA_IE + v
+        r = np.linalg.norm(mount["lever_arm_m"])
+        df = (3.1e-6 * d_h + 0.06 * d_lat + r * (earth.OMEGA_IE + 2.0 * v) * v
+              + 2.0 * r * w * (earth.OMEGA_IE + v) * rel_w)
+        gain = np.linalg.norm(model.accel.gain_matrix - np.eye(3), 2)
+        e, g = eager.accel_var, lazy.accel_var
+        bound = 2.0 * np.sqrt(e) * gain * df + (gain * df) ** 2 + rounding * e
+        print("lazy covariance (mounted accel): difference", np.abs(g - e), "bound", bound)
+        assert np.all(np.abs(g - e) <= bound), (g, e, bound)
 
 
 def test_dead_reckoning_within_the_trapezoid_bound():
@@ -141,13 +169,15 @@ def test_dead_reckoning_within_the_trapezoid_bound():
     assert np.max(np.abs(g_dr - g)) <= 3.1e-6 * err[2] + 0.06 * err[0] + 1e-15
 
 
-def test_opening_solves_no_position_and_the_first_window_only_its_runs(monkeypatch):
+@pytest.mark.parametrize("mount", [None, MOUNT], ids=["base_link", "mounted"])
+def test_opening_solves_no_position_and_the_first_window_only_its_runs(monkeypatch, mount):
     _lazy(monkeypatch, chunk=37, keep=4)
     sc = parse_scenario({"origin": {"lat_deg": 45.0, "lon_deg": 10.0, "h_m": 100.0},
                          "imu_rate_hz": 100, "truth_rate_hz": 100, "imu_errors": "tactical",
                          "initial": {"speed_mps": 5.0},
                          "segments": [{"type": "coning", "duration_s": 600.0,
-                                       "cone_angle_deg": 1.0, "frequency_hz": 1.0}]})
+                                       "cone_angle_deg": 1.0, "frequency_hz": 1.0}],
+                         **({} if mount is None else {"imu_mount": mount})})
     stream = open_stream(sc, block_samples=2000)               # 20 s blocks
     pos = stream.trajectory.position_of(0)
     assert pos.n_chunks > 40

@@ -337,7 +337,8 @@ class SensorModel:
         Pointwise ideal gyro rate and specific force of the mounted IMU (S1, S2 / S5), RFU
         labels.  ``alpha_ib^b`` from :func:`angular_acceleration_rfu`.  ``truth``: the
         base_link truth at ``t`` to use instead of evaluating it
-        (``Trajectory.rates_and_force``; the angular acceleration still evaluates ``traj``).
+        (``Trajectory.rates_and_force``), its position also for the angular acceleration
+        (``near`` of :func:`angular_acceleration_rfu`).
 
         Returns
         -------
@@ -348,7 +349,7 @@ class SensorModel:
         om, f, _ = traj.rates_and_force(t, piece, truth=truth)
         c, r, rd, rdd, w = self.motion(t)
         if self._lever:
-            alpha = angular_acceleration_rfu(traj, t, piece)
+            alpha = angular_acceleration_rfu(traj, t, piece, near=truth)
             f = f + _cross(alpha, r) + _cross(om, _cross(om, r))
         if rd is not None:
             f = f + 2.0 * _cross(om, rd) + rdd
@@ -401,7 +402,8 @@ ALPHA_POINTS = 16
 ALPHA_WR = 0.5
 
 
-def angular_acceleration_rfu(traj, t, piece=None, *, points=ALPHA_POINTS, wr=ALPHA_WR):
+def angular_acceleration_rfu(traj, t, piece=None, *, points=ALPHA_POINTS, wr=ALPHA_WR,
+                             near=None):
     """
     ``alpha_ib^b = d omega_ib^b / dt`` (RFU) at times ``t``: the derivative of the
     Chebyshev interpolant of ``omega_ib^b`` on a cell of ``points`` nodes inside the piece
@@ -421,6 +423,12 @@ def angular_acceleration_rfu(traj, t, piece=None, *, points=ALPHA_POINTS, wr=ALP
     t : (N,) times [s].
     piece : (N,) int, optional
         The piece of each time (default: the piece holding it, a boundary the later one).
+    near : TruthRFU, optional
+        A truth at ``t`` (e.g. ``Trajectory.dead_reckoned``) whose position stands for the
+        position over each cell: no position is solved.  The position enters
+        ``omega_ib^b`` only through the earth and transport rates, whose change over a
+        cell (at most 1 s) is left out of the derivative then (for run means, not for
+        the increments).
 
     Returns
     -------
@@ -437,7 +445,13 @@ def angular_acceleration_rfu(traj, t, piece=None, *, points=ALPHA_POINTS, wr=ALP
     mid = a + half
     x = chebyshev.nodes(points)
     nodes = mid[:, None] + half[:, None] * x[None, :]
-    om, _, _ = traj.rates_and_force(nodes.ravel(), np.repeat(k, points), local=True)
+    if near is None:
+        om, _, _ = traj.rates_and_force(nodes.ravel(), np.repeat(k, points), local=True)
+    else:
+        tr = traj.evaluate_local(nodes.ravel(), np.repeat(k, points), position=False)
+        for name in ("lat", "lon", "h"):
+            getattr(tr, name)[:] = np.repeat(getattr(near, name), points)
+        om, _, _ = traj.rates_and_force(None, truth=tr)
     coef = chebyshev.fit(om.reshape(len(t), points, 3), points)      # (N, p, 3)
     dcoef = np.polynomial.chebyshev.chebder(coef, axis=1)           # (N, p - 1, 3)
     s = (tau - mid) / half

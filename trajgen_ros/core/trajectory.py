@@ -280,7 +280,7 @@ class Trajectory:
         k = self.piece_index(t) if piece is None else np.broadcast_to(piece, t.shape)
         return self._evaluate(t, k, None)
 
-    def evaluate_local(self, tau, piece, tau_lo=None):
+    def evaluate_local(self, tau, piece, tau_lo=None, *, position=True):
         """
         Truth at times ``tau`` counted from the start of ``piece`` (both shape (N,)).
 
@@ -288,10 +288,12 @@ class Trajectory:
         instead of to the whole run's (``TruthRFU.t`` holds ``tau``).  ``tau_lo``
         (optional): a correction below the rounding of ``tau`` (the time is
         ``tau + tau_lo``), carried into the phases of the motion
-        (:func:`~trajgen_ros.core.motion.profile_value`).
+        (:func:`~trajgen_ros.core.motion.profile_value`).  Without ``position`` no
+        position is solved and ``lat``, ``lon``, ``h`` are NaN.
         """
         tau = np.atleast_1d(np.asarray(tau, dtype=float))
-        return self._evaluate(tau, np.broadcast_to(piece, tau.shape), tau, tau_lo)
+        return self._evaluate(tau, np.broadcast_to(piece, tau.shape), tau, tau_lo,
+                              position=position)
 
     def _evaluate(self, t, k, local, local_lo=None, chunk=32768, position=True):
         n = len(t)
