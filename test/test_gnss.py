@@ -461,17 +461,26 @@ def test_bad_gnss_input_via_the_cli_is_one_line(tmp_path, capsys, gnss, field, v
 # --------------------------------------------------------------------------- the tools
 
 def test_ins_and_compare_take_a_bag_with_gnss_topics(tmp_path, capsys):
-    path = tmp_path / "sc.yaml"
-    path.write_text(yaml.safe_dump(scenario(NOISY)))
-    gen, ins = tmp_path / "gen", tmp_path / "ins"
-    assert cli.main(["generate", str(path), "-o", str(gen), "--seed", "2"]) == 0
-    assert cli.main(["ins", str(gen), "-o", str(ins)]) == 0
-    report = tmp_path / "cmp.json"
-    assert cli.main(["compare", str(ins), "--json", str(report)]) == 0
-    res = json.loads(report.read_text())
-    assert res
-    topics = read_raw(ins)
-    assert {m.TOPIC_GNSS_FIX, m.TOPIC_GNSS_VEL} <= set(topics)     # carried through
+    """A receiver changes nothing else: the truth and IMU topics are the bytes of the same
+    run without it, and so are the INS estimate and its errors."""
+    results, bags = {}, {}
+    for name, section in (("gnss", NOISY), ("plain", None)):
+        path = tmp_path / f"{name}.yaml"
+        path.write_text(yaml.safe_dump(scenario(section)))
+        gen, ins = tmp_path / f"gen_{name}", tmp_path / f"ins_{name}"
+        assert cli.main(["generate", str(path), "-o", str(gen), "--seed", "2"]) == 0
+        assert cli.main(["ins", str(gen), "-o", str(ins)]) == 0
+        report = tmp_path / f"cmp_{name}.json"
+        assert cli.main(["compare", str(ins), "--json", str(report)]) == 0
+        results[name] = json.loads(report.read_text())
+        bags[name] = read_raw(ins)
+    assert {m.TOPIC_GNSS_FIX, m.TOPIC_GNSS_VEL} <= set(bags["gnss"])     # carried through
+    assert set(bags["gnss"]) - set(bags["plain"]) == {m.TOPIC_GNSS_FIX, m.TOPIC_GNSS_VEL}
+    for topic in bags["plain"]:
+        if topic != m.TOPIC_METADATA:                  # the metadata records the receiver
+            assert bags["gnss"][topic].data == bags["plain"][topic].data, topic
+    assert results["gnss"] == results["plain"]
+    assert results["plain"]["position_error_m"]["max"] > 0.0
 
 
 # --------------------------------------------------------------------------- README

@@ -70,6 +70,16 @@ def test_bad_input_names_field_and_value(scenario_dict, mutate, expected):
     assert expected in _err(scenario_dict)
 
 
+@pytest.mark.parametrize("section", ["gnss", "imu_mount", "vibration"])
+def test_an_empty_optional_section_is_refused_and_braces_give_the_defaults(scenario_dict,
+                                                                           section):
+    """``gnss:`` with nothing after it (YAML null) is a slip, not "no receiver"; ``{}`` is
+    the section with every default."""
+    assert _err(dict(scenario_dict, **{section: None})).startswith(f"{section}: is empty")
+    sc = parse_scenario(dict(scenario_dict, **{section: {}}))
+    assert getattr(sc, section) is not None
+
+
 def test_yaml_syntax_error_and_missing_file(tmp_path):
     bad = tmp_path / "bad.yaml"
     bad.write_text("segments: [ {type: hold, duration_s: 1}\n")

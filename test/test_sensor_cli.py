@@ -110,3 +110,24 @@ def test_bad_mount_scenario_through_generate(tmp_path, capsys, mount, argv, fiel
     rc, _, err = call(["generate", sc, "-o", out, *argv], capsys)
     assert_one_error(rc, err, field, text)
     assert not out.exists()
+
+
+def test_the_truth_topics_stay_base_link(tmp_path):
+    """A mount and a vibration move the IMU, not the vehicle: the ground-truth topics are the
+    bytes of the run without them, while the IMU topics differ."""
+    from trajgen_ros.apps import cli
+    from trajgen_ros.io import messages as m
+    from trajgen_ros.io.bag import read_raw
+    vibrating = dict(SCENARIO, vibration={"sinusoidal": [
+        {"axis": "x", "kind": "angular", "frequency_hz": 5, "amplitude_deg": 0.5},
+        {"axis": "z", "kind": "linear", "frequency_hz": 20, "amplitude_m": 1e-4}]})
+    plain = {k: v for k, v in SCENARIO.items() if k != "imu_mount"}
+    raw = {}
+    for name, data in (("vibrating", vibrating), ("plain", plain)):
+        out = tmp_path / name
+        assert cli.main(["generate", str(write(tmp_path / f"{name}.yaml", data)), "-o", str(out),
+                         "--seed", "4"]) == 0
+        raw[name] = read_raw(out)
+    for topic in (m.TOPIC_TRUTH_ODOM, m.TOPIC_TRUTH_FIX):
+        assert raw["vibrating"][topic].data == raw["plain"][topic].data, topic
+    assert raw["vibrating"][m.TOPIC_DTHETA].data != raw["plain"][m.TOPIC_DTHETA].data

@@ -303,6 +303,12 @@ BAD_RANDOM = [
     ({"f_lo_hz": 1.0, "f_hi_hz": 500.0, "resolution_hz": 0.001,
       "linear_psd_g2_hz": [1e-4, 1e-4, 1e-4]}, "vibration.random.resolution_hz", "lines"),
     ({"f_lo_hz": 1.0, "f_hi_hz": 5.0, "psd": 1}, "vibration.random.psd", ""),
+    # a band reaching down to 1 mHz: km of displacement, radians of rotation
+    ({"f_lo_hz": 0.001, "f_hi_hz": 5.0, "resolution_hz": 0.01,
+      "linear_psd_g2_hz": [10, 10, 10]}, "vibration.random.linear_psd_g2_hz[0]", "m of displ"),
+    ({"f_lo_hz": 0.001, "f_hi_hz": 5.0, "resolution_hz": 0.01,
+      "angular_psd_rad2_s2_hz": [0, 0, 1]}, "vibration.random.angular_psd_rad2_s2_hz[2]",
+     "deg of rotation"),
 ]
 
 

@@ -74,6 +74,11 @@ class Scenario:
 
 # --------------------------------------------------------------------------- parsing
 
+#: Scenario sections whose absence means "none" (no receiver, the IMU at base_link, no
+#: vibration): written but left empty (YAML null) they are refused, not taken as absent.
+OPTIONAL_SECTIONS = ("gnss", "imu_mount", "vibration")
+
+
 def parse_scenario(data, *, name="scenario", source=""):
     """Validate a scenario mapping (already loaded from YAML) into a :class:`Scenario`."""
     if data is None:
@@ -114,6 +119,10 @@ def parse_scenario(data, *, name="scenario", source=""):
     earth_rate = f.boolean("earth_rate", True)
     axes = f.choice("body_axes", ("flu", "rfu"), "flu")
     errs = f.raw("imu_errors", None)
+    for key in OPTIONAL_SECTIONS:     # `key:` with nothing after it is a slip, not "absent"
+        if f.has(key) and data[key] is None:
+            raise InputError(key, "is empty: give its keys ({} for the defaults), or leave the "
+                             "section out", None, show_value=False)
     gnss = parse_gnss(f.raw("gnss", None), field="gnss", imu_rate_hz=imu_rate)
     joins = f.choice("joins", JOINS, "instant")
     from .sensor import parse_mount

@@ -53,6 +53,10 @@ G0 = 9.80665
 VIBRATION_STREAM = 0x76696272
 #: Most sinusoids of one vibration (every axis and kind together).
 MAX_LINES = 20000
+#: Largest amplitude of a linear [m] and of an angular [rad] line, and of the sum of the
+#: random part's line amplitudes per axis (its peak, whatever the phases).
+MAX_LINEAR_M = 0.1
+MAX_ANGULAR_RAD = 10.0 * DEG
 _AXES = {"x": 0, "y": 1, "z": 2}
 
 
@@ -143,14 +147,15 @@ def _parse_sine(raw, path):
     freq = f.number("frequency_hz", lo=0.0, hi=1000.0, lo_open=True, required=True)
     phase = f.number("phase_deg", 0.0, lo=-360.0, hi=360.0) * DEG
     if kind == "linear":
-        amp = f.number("amplitude_m", lo=0.0, hi=0.1, required=True)
+        amp = f.number("amplitude_m", lo=0.0, hi=MAX_LINEAR_M, required=True)
     else:
         keys = [k for k in ("amplitude_deg", "amplitude_rad") if f.has(k)]
         if len(keys) != 1:
             raise InputError(f"{path}", "an angular line needs one of amplitude_deg, "
                              "amplitude_rad", keys)
-        amp = f.number("amplitude_deg", lo=0.0, hi=10.0) * DEG if keys[0] == "amplitude_deg" \
-            else f.number("amplitude_rad", lo=0.0, hi=10.0 * DEG)
+        amp = (f.number("amplitude_deg", lo=0.0, hi=MAX_ANGULAR_RAD / DEG) * DEG
+               if keys[0] == "amplitude_deg"
+               else f.number("amplitude_rad", lo=0.0, hi=MAX_ANGULAR_RAD))
     f.finish()
     return 0 if kind == "linear" else 1, _AXES[axis], amp, 2.0 * math.pi * freq, phase
 
@@ -183,6 +188,19 @@ def _parse_random(raw, path, seed):
         raise InputError(f"{path}.resolution_hz", f"gives {n * len(cells)} lines, more than "
                          f"{MAX_LINES}: widen it or narrow the band", raw.get("resolution_hz",
                                                                              0.05))
+    for kind, ax, psd in cells:     # the peak can reach the sum of the line amplitudes
+        amp = (np.sqrt(2.0 * psd * G0 ** 2 * df) / w ** 2 if kind == 0
+               else np.sqrt(2.0 * psd * df) / w)
+        cap = MAX_LINEAR_M if kind == 0 else MAX_ANGULAR_RAD
+        if amp.sum() > cap:
+            key = "linear_psd_g2_hz" if kind == 0 else "angular_psd_rad2_s2_hz"
+            what = (f"{amp.sum():.3g} m of displacement" if kind == 0
+                    else f"{amp.sum() / DEG:.3g} deg of rotation")
+            raise InputError(f"{path}.{key}[{ax}]",
+                             f"over [{f_lo:g}, {f_hi:g}] Hz gives up to {what} (the sum of its "
+                             f"line amplitudes; at most {cap:g} m, {MAX_ANGULAR_RAD / DEG:g} "
+                             "deg, as a sinusoidal line): lower it or raise f_lo_hz",
+                             f.data[key][ax])
     rng = np.random.Generator(np.random.PCG64(np.random.SeedSequence([int(seed),
                                                                       VIBRATION_STREAM])))
     kinds, axes, amps, omegas, phases = [], [], [], [], []

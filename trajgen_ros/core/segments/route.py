@@ -162,7 +162,10 @@ class Route(Segment):
        rate of the geodesic's azimuth change from the leg's start to the waypoint
        (Vincenty's inverse formula, :func:`geodesic_inverse`) over the straight part's
        duration, a rate of order ``V sin(az) tan(lat) / R`` (the geodesic's own rate varies
-       along it only with ``sin(az) tan(lat) / R_N``).
+       along it only with ``sin(az) tan(lat) / R_N``).  The constant rate approximates the
+       geodesic: the waypoint is met (shooting, below), but the track between leaves the
+       geodesic by an amount growing about as the cube of the leg length (about 1.4 m
+       off-track at 334 km); long legs should be split.
 
     The heading change of the turn and the cruise time are found by shooting: the leg's
     pieces and their exact positions (:class:`~trajgen_ros.core.position.PiecePosition`,
