@@ -10,6 +10,8 @@ Vibration of the IMU on its mount (``vibration:``, :mod:`trajgen_ros.core.vibrat
 - Coning from vibration: angular vibration about two axes, 90 deg apart, on a stationary
   base is classical coning; single_sample (and two_sample) drift as ``core.coning`` predicts,
   within 3 %.
+- A mounted, linearly vibrating IMU at rest against its closed form written from the
+  scenario numbers alone (independent of the code's mount and vibration model).
 - The truth stays base_link; window-size invariance; bad input is one line.
 """
 
@@ -331,3 +333,40 @@ def test_costly_vibration_is_refused_before_the_work():
     assert exc.value.field == "vibration" and "max_cost_s" in str(exc.value)
     assert "\n" not in str(exc.value)
     open_stream(sc, max_cost_s=None)      # no limit: accepted (not run here)
+
+
+def test_linear_vibration_of_a_mounted_imu_at_rest_against_its_closed_form():
+    """At rest without Earth rate (omega_ib = 0) the mounted, linearly vibrating IMU measures
+    ``f^s = C_b^s f^b + d''(t)`` (d in imu_link axes), whatever the lever arm: its velocity
+    increments are ``C_b^s dv^b + d'(t_k) - d'(t_(k-1))``, ``d' = A w cos(w t + phi)``
+    per line -- written here from the scenario's numbers alone (the rotation as tf2's
+    setRPY, Rz Ry Rx), not from the code's vibration or mount model."""
+    lines = [{"axis": "z", "kind": "linear", "frequency_hz": 20.0, "amplitude_m": 1e-4,
+              "phase_deg": 30.0},
+             {"axis": "x", "kind": "linear", "frequency_hz": 7.0, "amplitude_m": 5e-4}]
+    rpy = [10.0, -20.0, 135.0]
+    base = {"imu_rate_hz": 200, "earth_rate": False, "gravity_model": "paper",
+            "segments": [{"type": "hold", "duration_s": 3.0}]}
+    plain = generate(parse_scenario(base), ideal=True).ideal_imu
+    mounted = generate(parse_scenario(dict(
+        base, imu_mount={"lever_arm_m": [0.7, -0.3, 0.2], "rpy_deg": rpy},
+        vibration={"sinusoidal": lines})), ideal=True).ideal_imu
+    r, p, y = (math.radians(a) for a in rpy)
+    rx = np.array([[1, 0, 0], [0, math.cos(r), -math.sin(r)], [0, math.sin(r), math.cos(r)]])
+    ry = np.array([[math.cos(p), 0, math.sin(p)], [0, 1, 0], [-math.sin(p), 0, math.cos(p)]])
+    rz = np.array([[math.cos(y), -math.sin(y), 0], [math.sin(y), math.cos(y), 0], [0, 0, 1]])
+    c_sb = (rz @ ry @ rx).T                                   # base_link -> imu_link axes
+    t = mounted.t
+    want = plain.dv @ c_sb.T
+    # the reference's own rounding: cos of a phase w t rounded to eps (w t), per line end
+    tol = 4.0 * np.finfo(float).eps * np.abs(want).max()
+    for ln in lines:
+        w, a = 2 * math.pi * ln["frequency_hz"], ln["amplitude_m"]
+        ph = math.radians(ln.get("phase_deg", 0.0))
+        axis = "xyz".index(ln["axis"])
+        want[:, axis] += a * w * (np.cos(w * t + ph) - np.cos(w * (t - mounted.dt) + ph))
+        tol += 2.0 * 2.0 * np.finfo(float).eps * (w * t[-1] + abs(ph)) * a * w
+    err = np.abs(mounted.dv - want).max()
+    print("mounted linear vibration at rest: dv error", err, "tolerance", tol)
+    assert err <= tol
+    assert np.abs(mounted.dtheta).max() == 0.0 and np.abs(plain.dtheta).max() == 0.0
