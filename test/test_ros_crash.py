@@ -184,11 +184,19 @@ def test_disk_full_one_error_line_and_a_complete_bag(tmp_path, small_disk, stora
     _assert_prefixes(got, _offline(scenario))
 
 
+#: How far the recorder process may trail the test's in-process witness on one topic at
+#: time_scale 0 on a loaded 2-core machine (measured: up to 2.1 s; on other runs it led by
+#: 3 s): a message the witness had this long before the stop may still have been in flight
+#: to the recorder, which is not a message lost after receipt (that is the
+#: ``received = written`` assertion).
+RECORDER_LAG_S = 4.0
+
+
 def test_sigint_at_time_scale_0_writes_every_message_received(tmp_path):
     """The generator runs as a process here too: at time_scale 0 its blocking publish holds
     the GIL, which would starve a witness living in the same process."""
     flush_s = 1.0
-    scenario = write_scenario(tmp_path / "tiny.yaml", duration_s=300.0)
+    scenario = write_scenario(tmp_path / "tiny.yaml", duration_s=1200.0)
     bag = tmp_path / "bag"
     domain = new_domain_id()
     proc = _start_recorder(tmp_path, domain, output=str(bag), flush_interval_s=flush_s)
@@ -205,12 +213,13 @@ def test_sigint_at_time_scale_0_writes_every_message_received(tmp_path):
                                    stderr=subprocess.STDOUT, text=True)
             first = witness.arrivals["/imu/data_raw"]
             assert wait_for(lambda: first, 60.0), "generator never started"
-            # mid-stream, with more than flush_interval_s of it behind
-            assert wait_for(lambda: time.monotonic() - first[0] > 2.5 * flush_s, 30.0)
+            # mid-stream, with more than flush_interval_s (and the lag allowance) behind
+            assert wait_for(lambda: time.monotonic() - first[0]
+                            > 2.5 * flush_s + RECORDER_LAG_S, 30.0)
             t_stop = time.monotonic()
             proc.send_signal(signal.SIGINT)
             out, _ = proc.communicate(timeout=60)
-            old = witness.before(t_stop - flush_s)
+            old = witness.before(t_stop - flush_s - RECORDER_LAG_S)
             seen = witness.before(t_stop + 60)
             gen.send_signal(signal.SIGINT)
             out2 = gen.communicate(timeout=60)[0]
@@ -230,8 +239,11 @@ def test_sigint_at_time_scale_0_writes_every_message_received(tmp_path):
     assert old["/imu/data_raw"] > 200, "stopped too early to test anything"
     for topic in WATCHED:
         n = len(got[topic])
+        arr = witness.arrivals[topic]
+        lag = t_stop - arr[n - 1] if 0 < n <= len(arr) else float("nan")
         print(f"time_scale 0 {topic}: bag {n}, witness {old[topic]} before the stop - "
-              f"{flush_s} s, {seen[topic]} in all")
+              f"{flush_s + RECORDER_LAG_S} s, {seen[topic]} in all; the bag's last is the "
+              f"witness's at stop - {lag:.2f} s")
         assert n >= old[topic], topic
     assert len(got["/imu/data_raw"]) < len(offline["/imu/data_raw"])   # stopped mid-run
 
