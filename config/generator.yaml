@@ -20,7 +20,8 @@ generator:
     imu_frame: imu_link           # frame of imu/data_raw, imu/delta_theta, imu/delta_velocity; default: imu_link
     gnss_frame: gnss_link         # frame of gnss/fix, gnss/vel (the antenna; only with a scenario gnss: section); default: gnss_link
     qos_depth: 0                  # [messages] history of the reliable stream publishers: 0 = keep all (a lagging reliable subscriber slows the stream, nothing lost); N = keep the last N (it loses the oldest instead), 0 .. 1e6; time_scale 0 always keeps all; default: 0
-    publish_tf: true              # /tf map->base_link and latched /tf_static base_link->imu_link (needs tf2_msgs); default: true
+    publish_tf: true              # /tf map->base_link, the ground truth (needs tf2_msgs); false with robot_localization, whose EKF publishes odom->base_link; default: true
+    publish_tf_static: true       # latched /tf_static base_link->imu_link (the IMU mount) and, with a receiver, base_link->gnss_link (needs tf2_msgs; independent of publish_tf); default: true
     discovery_s: 3.0              # [s] with wait_for_subscriptions 0: discovery window from the start, then play once every subscription the graph shows on the data topics has matched (Fast DDS may take ~3 s to discover a participant), 0 .. 600; default: 3.0
     wait_for_subscriptions: 0     # [subscriptions] instead: start once this many, summed over the 5 data topics, have matched; 0 = use the discovery window; default: 0
     wait_timeout_s: 30.0          # [s] longest wait for them, then play anyway with a warning; 0 = forever; default: 30.0

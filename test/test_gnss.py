@@ -386,6 +386,63 @@ def test_no_gnss_section_no_gnss_topic(tmp_path):
     assert "gnss" not in meta
 
 
+def _offered_durability(bag, topic):
+    from rosbags.highlevel import AnyReader
+    with AnyReader([bag]) as reader:
+        return [q.durability for c in reader.connections if c.topic == topic
+                for q in c.ext.offered_qos_profiles]
+
+
+@pytest.mark.parametrize("gnss, mount, children", [
+    (NOISY, {"lever_arm_m": [0.3, -0.1, 0.05], "rpy_deg": [10.0, 5.0, 90.0]},
+     ["imu_link", "gnss_link"]),
+    (NOISY, None, ["imu_link", "gnss_link"]),
+    (None, {"lever_arm_m": [0.3, -0.1, 0.05], "rpy_deg": [10.0, 5.0, 90.0]}, ["imu_link"]),
+])
+def test_a_generated_bag_holds_the_latched_static_transforms(tmp_path, gnss, mount, children):
+    """Offline bags carry the generator's /tf_static (robot_localization needs base_link ->
+    imu_link and base_link -> gnss_link from ``trajgen play`` / ``ros2 bag play`` too)."""
+    from rosbags.interfaces import QosDurability
+    from rosbags.typesys import Stores, get_typestore
+    from trajgen_ros.core.sensor import parse_mount
+    data = scenario(gnss)
+    if mount is not None:
+        data["imu_mount"] = mount
+    sc = parse_scenario(data, name="gnss_test")
+    topics = bag_topics(tmp_path, data, start_time=1700000000.25)
+    tf = topics[m.TOPIC_TF_STATIC]
+    assert tf.msgtype == "tf2_msgs/msg/TFMessage" and len(tf) == 1
+    start = m.start_time_ns(1700000000.25)
+    assert tf.timestamps.tolist() == [start]
+    assert tf.data == m.encode_tf_static(sc, start_time=1700000000.25).data
+    msg = get_typestore(Stores.ROS2_JAZZY).deserialize_cdr(tf.data[0], tf.msgtype)
+    assert [t.child_frame_id for t in msg.transforms] == children
+    for t in msg.transforms:
+        assert t.header.frame_id == "base_link"
+        assert t.header.stamp.sec * 1_000_000_000 + t.header.stamp.nanosec == start
+    imu, tr = msg.transforms[0].transform, msg.transforms[0].transform.translation
+    q = [imu.rotation.x, imu.rotation.y, imu.rotation.z, imu.rotation.w]
+    if mount is None:
+        assert [tr.x, tr.y, tr.z] == [0.0, 0.0, 0.0] and q == [0.0, 0.0, 0.0, 1.0]
+    else:
+        pm = parse_mount(mount)
+        assert [tr.x, tr.y, tr.z] == mount["lever_arm_m"]
+        assert q == pm.q_bs.tolist() and q != [0.0, 0.0, 0.0, 1.0]
+    if gnss is not None:
+        g = msg.transforms[1].transform
+        assert [g.translation.x, g.translation.y, g.translation.z] == \
+            sc.gnss.lever_arm_b.tolist()
+        assert [g.rotation.x, g.rotation.y, g.rotation.z, g.rotation.w] == [0, 0, 0, 1]
+    # offered latched, as the generator node offers it
+    assert _offered_durability(tmp_path / "bag", m.TOPIC_TF_STATIC) == \
+        [QosDurability.TRANSIENT_LOCAL]
+
+
+def test_a_bag_without_mount_or_receiver_has_no_static_transforms(tmp_path):
+    topics = bag_topics(tmp_path, scenario(None))
+    assert m.TOPIC_TF_STATIC not in topics
+
+
 def test_gnss_rate_must_fit_the_imu_rate_after_an_override():
     sc = parse_scenario(scenario({"rate_hz": 20, "latency_s": 0.05}), name="x")
     with pytest.raises(InputError) as err:
@@ -471,7 +528,8 @@ def test_ins_and_compare_take_a_bag_with_gnss_topics(tmp_path, capsys):
     res = json.loads(report.read_text())
     assert res
     topics = read_raw(ins)
-    assert {m.TOPIC_GNSS_FIX, m.TOPIC_GNSS_VEL} <= set(topics)     # carried through
+    assert {m.TOPIC_GNSS_FIX, m.TOPIC_GNSS_VEL, m.TOPIC_TF_STATIC} <= set(topics)  # carried
+    assert topics[m.TOPIC_TF_STATIC].data == read_raw(gen)[m.TOPIC_TF_STATIC].data
 
 
 # --------------------------------------------------------------------------- README
@@ -524,8 +582,17 @@ def test_readme_robot_localization_setup_uses_this_package_s_names():
     assert yaw == math.pi / 2 + sc.euler0[0]             # ENU yaw: 90 deg + yaw from north
     g = float(earth.gravity_magnitude(sc.lat0, sc.h0))
     assert abs(ekf["gravitational_acceleration"] - g) < 5e-6
+    # navsat's manual datum has altitude 0: odometry/gps z is the ellipsoidal height, so the EKF
+    # starts at the origin's height (z fused) -- or zeroes it and does not fuse z
+    init = ekf["initial_state"]
+    assert len(init) == 15 and init[:2] == [0.0, 0.0] and not any(init[3:])
+    if nav["zero_altitude"]:
+        assert init[2] == 0.0 and not ekf["odom0_config"][2]
+    else:
+        assert init[2] == sc.h0 and ekf["odom0_config"][2]
     # the commands: the generator's parameters exist, navsat's gps/fix is remapped to gnss/fix,
-    # the static antenna transform is the gnss example's lever arm
+    # the static transforms are the generator's own /tf_static (no static_transform_publisher,
+    # the IMU keeps its imu_link frame) and publish_tf false leaves /tf_static on
     cmds = re.search(r"### GNSS \+ IMU in robot_localization.*?```bash\n(.*?)```", text,
                      re.S).group(1)
     lines = [shlex.split(ln) for ln in cmds.splitlines() if ln.strip()]
@@ -536,11 +603,11 @@ def test_readme_robot_localization_setup_uses_this_package_s_names():
             assert gen[i + 1].split(":=")[0] in names, gen[i + 1]
     navsat = next(ln for ln in lines if "navsat_transform_node" in ln)
     assert f"gps/fix:={m.TOPIC_GNSS_FIX.lstrip('/')}" in navsat
-    static = next(ln for ln in lines if "static_transform_publisher" in ln)
-    arm = [float(static[static.index(k) + 1]) for k in ("--x", "--y", "--z")]
-    example = yaml.safe_load(_readme_block("gnss-example")[0])["gnss"]
-    assert arm == example["antenna_lever_arm_m"]
-    assert static[static.index("--child-frame-id") + 1] == m.Frames().gnss
+    assert not any("static_transform_publisher" in ln for ln in lines)
+    set_params = dict(gen[i + 1].split(":=") for i, tok in enumerate(gen) if tok == "-p")
+    assert set_params["publish_tf"] == "false"
+    assert "imu_frame" not in set_params and "publish_tf_static" not in set_params
+    assert next(p for p in PARAMS if p.name == "publish_tf_static").default is True
 
 
 def test_start_index_without_noise_computes_only_the_later_measurements():

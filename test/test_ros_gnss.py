@@ -63,8 +63,9 @@ def test_live_gnss_topics_equal_the_offline_bag(tmp_path):
         assert g.join(gen, 60), "generator did not finish"
         assert g.join(rec, 30), "recorder did not stop after the generator left"
     a, b = read_raw(live), read_raw(offline)
-    assert {m.TOPIC_GNSS_FIX, m.TOPIC_GNSS_VEL} <= set(b)
-    assert set(a) == set(b) | {"/tf", "/tf_static"}
+    assert {m.TOPIC_GNSS_FIX, m.TOPIC_GNSS_VEL, m.TOPIC_TF_STATIC} <= set(b)
+    assert set(a) == set(b) | {"/tf"}         # /tf_static: offline too, the same message
+    assert len(a[m.TOPIC_TF_STATIC]) == len(b[m.TOPIC_TF_STATIC]) == 1
     for topic in b:
         assert a[topic].msgtype == b[topic].msgtype, topic
         assert len(a[topic]) == len(b[topic]), topic
@@ -77,6 +78,8 @@ def test_live_gnss_topics_equal_the_offline_bag(tmp_path):
     static = [ts.deserialize_cdr(d, "tf2_msgs/msg/TFMessage") for d in a["/tf_static"].data]
     transforms = {t.child_frame_id: t for msg in static for t in msg.transforms}
     assert set(transforms) == {"imu_link", "gnss_link"}
+    for t in transforms.values():                          # stamped at the start time
+        assert (t.header.stamp.sec, t.header.stamp.nanosec) == (0, 0)
     tr = transforms["gnss_link"].transform
     assert transforms["gnss_link"].header.frame_id == "base_link"
     np.testing.assert_array_equal([tr.translation.x, tr.translation.y, tr.translation.z],
@@ -105,6 +108,9 @@ def test_player_plays_the_gnss_topics_as_recorded(tmp_path):
         assert g.join(player, 60), "player did not finish"
         assert g.join(rec, 30), "recorder did not stop"
     a, b = read_raw(replayed), read_raw(offline)
+    # the bag's latched /tf_static is played: a robot_localization user gets both transforms
+    assert len(a[m.TOPIC_TF_STATIC]) == len(b[m.TOPIC_TF_STATIC]) == 1
+    assert same_messages(a[m.TOPIC_TF_STATIC].data, b[m.TOPIC_TF_STATIC].data)
     for topic in (m.TOPIC_GNSS_FIX, m.TOPIC_GNSS_VEL):
         assert a[topic].msgtype == b[topic].msgtype
         assert len(a[topic]) == len(b[topic]) > 10, topic

@@ -62,6 +62,13 @@ def test_tf_static_and_live_ins_compensate_the_mount(tmp_path):
     want = _q_setrpy(*(math.radians(x) for x in (30.0, -15.0, 120.0)))
     got = np.array([q.x, q.y, q.z, q.w])
     assert np.abs(got * np.sign(got[3]) - want * np.sign(want[3])).max() < 1e-15
+    # trajgen generate writes the same latched /tf_static message into its bag
+    generated = tmp_path / "generated"
+    assert cli.main(["generate", str(scenario), "-o", str(generated), "--seed", "1"]) == 0
+    g_raw, l_raw = read_raw(generated), read_raw(live)
+    assert len(g_raw["/tf_static"]) == len(l_raw["/tf_static"]) == 1
+    assert same_messages(g_raw["/tf_static"].data, l_raw["/tf_static"].data)
+    assert set(l_raw) - set(g_raw) <= {"/tf", "/ins/odom", "/ins/fix"}
     assert cli.main(["ins", str(live), "-o", str(offline), "--algorithm", "two_sample"]) == 0
     a, b = read_raw(live), read_raw(offline)
     for topic in ("/ins/odom", "/ins/fix"):

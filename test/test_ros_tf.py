@@ -67,3 +67,27 @@ def test_tf_follows_the_truth_and_static_imu_frame(tmp_path):
         frame, child, pos, q = listener.dynamic[int(stamp)]
         assert (frame, child) == ("map", "base_link")
         assert np.array_equal(pos, odom["position"][k]) and np.array_equal(q, odom["orientation"][k])
+
+
+@pytest.mark.parametrize("publish_tf, publish_tf_static", [(False, True), (True, False)])
+def test_publish_tf_and_publish_tf_static_are_independent(tmp_path, publish_tf,
+                                                          publish_tf_static):
+    # robot_localization: the EKF publishes odom -> base_link, so the truth's map -> base_link
+    # must go (publish_tf false) while base_link -> imu_link stays on /tf_static
+    assert TFMessage is not None, "tf2_msgs missing: run `bash tools/build_tf2_msgs.sh .venv`"
+    scenario = write_scenario(tmp_path / "tiny.yaml", duration_s=2.0)
+    n_truth = len(generate(load_scenario(scenario), seed=1).truth)
+    with graph() as g:
+        listener = g.add_probe(TfListener)
+        gen = g.add(lambda c: GeneratorNode(context=c, parameter_overrides=params(
+            scenario=str(scenario), seed=1, time_scale=5.0, wait_for_subscriptions=1,
+            publish_tf=publish_tf, publish_tf_static=publish_tf_static)))
+        assert g.join(gen, 60)
+        wait_for(lambda: (len(listener.dynamic) >= n_truth or not publish_tf)
+                 and (listener.static or not publish_tf_static), 5.0)
+    assert len(listener.dynamic) == (n_truth if publish_tf else 0)
+    if publish_tf_static:
+        st = listener.static[-1].transforms[0]
+        assert (st.header.frame_id, st.child_frame_id) == ("base_link", "imu_link")
+    else:
+        assert listener.static == []

@@ -126,9 +126,9 @@ def default_qos(topic, *, depth=DEFAULT_QOS_DEPTH):
     """
     The offered QoS profiles written for ``topic``: what the generator node offers --
     reliable, volatile, keep-all (``depth`` 0) or keep-last ``depth`` -- and for
-    ``/trajgen/metadata`` a latched profile (transient_local, depth 1).
+    ``/trajgen/metadata`` and ``/tf_static`` a latched profile (transient_local, depth 1).
     """
-    if _abs(topic) == m.TOPIC_METADATA:
+    if _abs(topic) in (m.TOPIC_METADATA, m.TOPIC_TF_STATIC):
         return [qos_profile(depth=1, durability="transient_local")]
     return [qos_profile(depth=depth, history="keep_all" if depth == 0 else "keep_last")]
 

@@ -47,6 +47,13 @@ Messages (topic names are absolute, as a live recorder stores them)
     frame named), ``twist.angular`` zero; covariance ``diag(vE, vN, vU, -1, -1, -1)``: the
     velocity variances of the model and -1 for the angular part, which a receiver does not
     measure.
+``/tf_static`` (tf2_msgs/TFMessage), one latched message stamped at ``start_time``
+    ``frames.base -> frames.imu`` (translation: the ``imu_mount`` lever arm [m], rotation its
+    ``q_bs``, x, y, z, w; the identity without a mount) and, with a receiver, ``frames.base
+    -> frames.gnss`` (the antenna lever arm, no rotation): :func:`static_transforms`, the
+    one definition the generator node publishes and ``trajgen generate`` writes (into a bag
+    only when the scenario has an ``imu_mount`` or a ``gnss`` section, so the bags of other
+    scenarios are unchanged).
 ``/clock`` (rosgraph_msgs/Clock)
     simulation time.
 ``/trajgen/metadata`` (std_msgs/String)
@@ -293,6 +300,92 @@ def encode_gnss(gnss, *, start_time=0.0, frames=Frames()):
     return [fix, vel]
 
 
+#: The latched static transforms' topic and its message type.
+TOPIC_TF_STATIC = "/tf_static"
+TFMESSAGE = "tf2_msgs/msg/TFMessage"
+
+
+def static_transforms(scenario, frames=Frames()):
+    """
+    The scenario's static transforms, all children of ``frames.base`` (FLU).
+
+    Parameters
+    ----------
+    scenario : Scenario
+        Its ``imu_mount`` (``core.sensor.ImuMount`` or None) and ``gnss``
+        (``core.gnss.GnssConfig`` or None).
+    frames : Frames
+
+    Returns
+    -------
+    list of (child_frame_id, translation, rotation)
+        ``frames.imu`` first: translation (3,) the IMU lever arm [m] and rotation (4,) the
+        mount's ``q_bs`` (x, y, z, w), zero and the identity without a mount; then, with a
+        receiver, ``frames.gnss``: the antenna lever arm [m] and the identity.
+    """
+    mount = getattr(scenario, "imu_mount", None)
+    identity = np.array([0.0, 0.0, 0.0, 1.0])
+    if mount is None:
+        out = [(frames.imu, np.zeros(3), identity)]
+    else:
+        out = [(frames.imu, np.asarray(mount.lever_arm, dtype=float).reshape(3),
+                np.asarray(mount.q_bs, dtype=float).reshape(4))]
+    gnss = getattr(scenario, "gnss", None)
+    if gnss is not None:
+        out.append((frames.gnss, np.asarray(gnss.lever_arm_b, dtype=float).reshape(3), identity))
+    return out
+
+
+def has_static_transforms(scenario):
+    """True if ``trajgen generate`` writes ``/tf_static`` for ``scenario``: it has an
+    ``imu_mount`` or a ``gnss`` section."""
+    return (getattr(scenario, "imu_mount", None) is not None
+            or getattr(scenario, "gnss", None) is not None)
+
+
+def encode_tf_static(scenario, *, start_time=0.0, frames=Frames()):
+    """
+    The one latched ``/tf_static`` tf2_msgs/TFMessage of a run: :func:`static_transforms`,
+    each a geometry_msgs/TransformStamped with ``frame_id = frames.base``, stamped at
+    ``start_time``.
+
+    Returns
+    -------
+    EncodedTopic
+        One message (CDR bytes, packed here: no tf2_msgs needed).
+    """
+    transforms = static_transforms(scenario, frames)
+    lay = Layout()
+    lay.field("count", "u4")                 # sequence<TransformStamped> length
+    for i, (child, _, _) in enumerate(transforms):
+        lay.field(f"sec{i}", "i4")
+        lay.field(f"nanosec{i}", "u4")
+        lay.string(frames.base)              # header.frame_id
+        lay.string(child)                    # child_frame_id
+        lay.field(f"translation{i}", "f8", 3)
+        lay.field(f"rotation{i}", "f8", 4)   # (x, y, z, w)
+    ns = start_time_ns(start_time)
+    rec = lay.empty(1)
+    rec["count"] = len(transforms)
+    for i, (_, translation, rotation) in enumerate(transforms):
+        rec[f"sec{i}"] = ns // 1_000_000_000
+        rec[f"nanosec{i}"] = ns % 1_000_000_000
+        rec[f"translation{i}"] = translation
+        rec[f"rotation{i}"] = rotation
+    return EncodedTopic(TOPIC_TF_STATIC, TFMESSAGE, np.array([ns], dtype=np.int64),
+                        to_bytes_list(rec))
+
+
+def _static_topic(scenario, window_index, start_time, frames):
+    """``[/tf_static]`` of a generated bag's window (its message in window 0, empty after),
+    or ``[]`` for a scenario without static transforms of its own."""
+    if not has_static_transforms(scenario):
+        return []
+    if window_index == 0:
+        return [encode_tf_static(scenario, start_time=start_time, frames=frames)]
+    return [EncodedTopic(TOPIC_TF_STATIC, TFMESSAGE, np.zeros(0, dtype=np.int64), [])]
+
+
 def encode_clock(t, *, start_time=0.0):
     """rosgraph_msgs/Clock messages at simulation times ``t`` [s]."""
     ns = stamps_ns(t, start_time)
@@ -376,7 +469,8 @@ def encode_generated(gen, *, start_time=0.0, frames=Frames()):
     """
     Every topic of a generation run (``core.generate.Generated``), encoded: the metadata (its
     ``extra`` with ``segments``: each segment's index, name, type and span,
-    ``core.trajectory.Trajectory.segment_spans``), the truth and the IMU topics, and the
+    ``core.trajectory.Trajectory.segment_spans``), ``/tf_static`` (:func:`encode_tf_static`)
+    when the scenario has an ``imu_mount`` or a receiver, the truth and the IMU topics, and the
     GNSS topics (:func:`encode_gnss`) when the scenario has a receiver.  The one
     definition that ``trajgen generate`` and the generator node share, so that offline and
     live messages are the same bytes; :func:`encode_window` is the same for one window of a
@@ -388,17 +482,19 @@ def encode_generated(gen, *, start_time=0.0, frames=Frames()):
                                frames=frames)
     gnss = [] if gen.gnss is None else encode_gnss(gen.gnss, start_time=start_time,
                                                    frames=frames)
-    return ([meta] + encode_truth(gen.truth, gen.origin, start_time=start_time, frames=frames)
+    return ([meta] + _static_topic(gen.scenario, 0, start_time, frames)
+            + encode_truth(gen.truth, gen.origin, start_time=start_time, frames=frames)
             + encode_imu(gen.imu, start_time=start_time, frames=frames) + gnss)
 
 
 def encode_window(stream, window, *, start_time=0.0, frames=Frames()):
     """
     The topics of one window of a generation stream (``core.generate.GenerationStream``):
-    the same list as :func:`encode_generated` -- metadata, truth, IMU, and ``gnss/fix``,
-    ``gnss/vel`` when the scenario has a receiver -- with the metadata
-    message in window 0 only (an empty metadata topic in the others, so that every window
-    lists the same topics in the same order).
+    the same list as :func:`encode_generated` -- metadata, ``/tf_static`` (with an
+    ``imu_mount`` or a receiver), truth, IMU, and ``gnss/fix``, ``gnss/vel`` when the
+    scenario has a receiver -- with the metadata and ``/tf_static`` messages in window 0
+    only (empty topics in the others, so that every window lists the same topics in the same
+    order).
 
     The windows of a stream, each encoded and merged by :func:`time_order`, concatenate to
     the messages of :func:`encode_generated` of the whole run, in its time order, byte for
@@ -428,7 +524,8 @@ def encode_window(stream, window, *, start_time=0.0, frames=Frames()):
         meta = EncodedTopic(TOPIC_METADATA, STRING, np.zeros(0, dtype=np.int64), [])
     gnss = [] if window.gnss is None else encode_gnss(window.gnss, start_time=start_time,
                                                       frames=frames)
-    return ([meta] + encode_truth(window.truth, stream.origin, start_time=start_time,
+    return ([meta] + _static_topic(stream.scenario, window.index, start_time, frames)
+            + encode_truth(window.truth, stream.origin, start_time=start_time,
                                   frames=frames)
             + encode_imu(window.imu, start_time=start_time, frames=frames) + gnss)
 

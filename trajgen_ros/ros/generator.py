@@ -30,15 +30,20 @@ Topics and QoS
 --------------
 ``imu/data_raw``, ``imu/delta_theta``, ``imu/delta_velocity``, ``ground_truth/odom``,
 ``ground_truth/fix`` (and ``gnss/fix``, ``gnss/vel`` when the scenario has a ``gnss:``
-receiver; ``/tf_static`` then also holds ``base_link -> gnss_link``, the lever arm) (reliable, volatile, keep-all -- or keep-last ``qos_depth`` -- so
+receiver; ``/tf_static`` then also holds ``base_link -> gnss_link``, the lever arm)
+(reliable, volatile, keep-all -- or keep-last ``qos_depth`` -- so
 reliable and best-effort subscribers such as imu_filter_madgwick's sensor-data QoS both
 connect; with keep-all, a reliable subscriber that falls behind slows the stream rather than
 losing messages, and one that acknowledges nothing for 10 s has messages dropped, counted and
 logged once), the latched
 ``trajgen/metadata`` (transient local) describing the run, ``/clock``, and, when the
-``tf2_msgs`` Python package is installed, ``/tf`` (``map -> base_link`` at the truth rate)
-and the latched ``/tf_static`` (``base_link -> imu_link``, the scenario's ``imu_mount``).
-Without ``tf2_msgs`` (e.g. the PyPI ROS wheels) the node says so once and publishes no TF.
+``tf2_msgs`` Python package is installed, ``/tf`` (``map -> base_link`` at the truth rate;
+``publish_tf``) and the latched ``/tf_static`` (``base_link -> imu_link``, the scenario's
+``imu_mount``; ``publish_tf_static``, independent of ``publish_tf``: a robot_localization
+EKF that publishes ``odom -> base_link`` itself needs the static transforms without the
+truth's ``map -> base_link``).  ``/tf_static`` is the message ``trajgen generate`` writes
+(``io.messages.encode_tf_static``), the same bytes.  Without ``tf2_msgs`` (e.g. the PyPI
+ROS wheels) the node says so once and publishes no TF.
 
 The end
 -------
@@ -124,8 +129,11 @@ PARAMS = (
           "subscriber that falls behind slows the stream, nothing is lost); N keeps the last N "
           "(it then loses the oldest instead; time_scale 0 always keeps all)",
           unit="messages", lo=0, hi=1_000_000),
-    Param("publish_tf", True, "Publish /tf map->base_link and /tf_static base_link->imu_link "
-          "(needs the tf2_msgs package)"),
+    Param("publish_tf", True, "Publish /tf map->base_link, the ground truth (needs the "
+          "tf2_msgs package)"),
+    Param("publish_tf_static", True, "Publish the latched /tf_static base_link->imu_link (the "
+          "IMU mount) and, with a receiver, base_link->gnss_link (needs the tf2_msgs package; "
+          "independent of publish_tf)"),
     Param("discovery_s", 3.0, "With wait_for_subscriptions 0: discovery window from the node's "
           "start; playback begins after it, once every subscription the ROS graph shows on the "
           "data topics has matched (Fast DDS may take up to ~3 s to discover a participant); 0: "
@@ -148,8 +156,9 @@ def encode_run(gen, *, start_time, frames, metadata=True):
     Returns
     -------
     list of EncodedTopic
-        ``[/trajgen/metadata,] /ground_truth/odom, /ground_truth/fix, /imu/data_raw,
-        /imu/delta_theta, /imu/delta_velocity`` (the metadata only with ``metadata``).
+        ``[/trajgen/metadata,] [/tf_static,] /ground_truth/odom, /ground_truth/fix,
+        /imu/data_raw, /imu/delta_theta, /imu/delta_velocity`` and the GNSS topics (the
+        metadata only with ``metadata``; ``/tf_static`` with an ``imu_mount`` or a receiver).
     """
     topics = list(m.encode_generated(gen, start_time=start_time, frames=frames))
     if not metadata:
@@ -160,10 +169,12 @@ def encode_run(gen, *, start_time, frames, metadata=True):
 def encode_window(stream, window, *, start_time, frames, metadata):
     """
     The messages of one stream window: ``io.messages.encode_window`` (the one definition
-    ``trajgen generate`` writes), without the metadata topic unless ``metadata``.
+    ``trajgen generate`` writes), without the metadata topic unless ``metadata``, and
+    without ``/tf_static`` (the node publishes it once, latched, at its start).
     """
     topics = m.encode_window(stream, window, start_time=start_time, frames=frames)
-    return topics if metadata else [e for e in topics if e.topic != m.TOPIC_METADATA]
+    drop = {m.TOPIC_TF_STATIC} | (set() if metadata else {m.TOPIC_METADATA})
+    return [e for e in topics if e.topic not in drop]
 
 
 def tf_layout(frames):
@@ -267,7 +278,7 @@ class GeneratorNode(TrajgenNode):
         # keep-all publishers (the default, and always at time_scale 0): publish blocks until
         # the reliable subscribers acknowledge -- back-pressure, no loss; or keep-last N
         self.stream_qos = stream_qos(0 if p["time_scale"] == 0.0 else p["qos_depth"])
-        tf = self._tf_available()
+        tf = self._tf_available("publish_tf")
         self.source = ScenarioSource(self.stream, start_time=p["start_time"], frames=self.frames,
                                      data_qos=self.stream_qos, tf=tf)
         self.start_ns = m.start_time_ns(p["start_time"])
@@ -283,7 +294,7 @@ class GeneratorNode(TrajgenNode):
         self.pubs = {t: pubs[i] for t, i in self.source.index.items() if t != "/tf"}
         self.tf_pub = pubs[self.source.index["/tf"]] if tf else None
         self.clock_pub = self.engine.clock_pub
-        if tf:
+        if self._tf_available("publish_tf_static"):
             self._publish_tf_static()
         sc = self.stream.scenario
         n = 1 + 2 * self.stream.n_truth + 3 * self.stream.n_imu
@@ -297,49 +308,33 @@ class GeneratorNode(TrajgenNode):
         """Messages of the scenario published so far (TF included)."""
         return self.engine.sent if self.engine is not None else 0
 
-    def _tf_available(self):
-        """True if TF is wanted and tf2_msgs is installed (else says so once)."""
-        if not self.p["publish_tf"]:
+    def _tf_available(self, param):
+        """True if ``param`` (``publish_tf`` or ``publish_tf_static``) is set and tf2_msgs is
+        installed (else says so, once)."""
+        if not self.p[param]:
             return False
         try:
             import tf2_msgs.msg  # noqa: F401
         except ImportError:
-            self.get_logger().warning("publish_tf: the tf2_msgs Python package is not "
-                                      "installed; /tf and /tf_static are not published")
+            if not getattr(self, "_tf_warned", False):
+                self._tf_warned = True
+                self.get_logger().warning(f"{param}: the tf2_msgs Python package is not "
+                                          "installed; /tf and /tf_static are not published")
             return False
         return True
 
     def _publish_tf_static(self):
-        """The latched ``/tf_static`` base_link -> imu_link: the scenario's ``imu_mount``
-        (translation: the lever arm [m], rotation: ``q_bs`` x, y, z, w, :mod:`core.sensor`),
-        identity without one; with a GNSS receiver also base_link -> gnss_link (the antenna
-        lever arm, no rotation), in the same message (the latched publisher keeps one)."""
-        from builtin_interfaces.msg import Time
-        from geometry_msgs.msg import TransformStamped
+        """The latched ``/tf_static``: ``io.messages.encode_tf_static`` -- base_link ->
+        imu_link, the scenario's ``imu_mount`` (translation: the lever arm [m], rotation:
+        ``q_bs`` x, y, z, w, :mod:`core.sensor`), identity without one; with a GNSS receiver
+        also base_link -> gnss_link (the antenna lever arm, no rotation), in the same message
+        (the latched publisher keeps one) -- published as its CDR bytes, those ``trajgen
+        generate`` writes."""
         from tf2_msgs.msg import TFMessage
         self.tf_static_pub = self.create_publisher(TFMessage, "/tf_static", latched_qos())
-        st = TransformStamped()
-        st.header.stamp = Time(sec=self.start_ns // 1_000_000_000,
-                               nanosec=self.start_ns % 1_000_000_000)
-        st.header.frame_id = self.frames.base
-        st.child_frame_id = self.frames.imu
-        mount = self.stream.scenario.imu_mount
-        if mount is None:
-            st.transform.rotation.w = 1.0
-        else:
-            tr, q = st.transform.translation, st.transform.rotation
-            tr.x, tr.y, tr.z = (float(v) for v in mount.lever_arm)
-            q.x, q.y, q.z, q.w = (float(v) for v in mount.q_bs)
-        transforms = [st]
-        if self.stream.gnss is not None:
-            gt = TransformStamped()
-            gt.header = st.header
-            gt.child_frame_id = self.frames.gnss
-            (gt.transform.translation.x, gt.transform.translation.y,
-             gt.transform.translation.z) = (float(x) for x in self.stream.gnss.lever_arm_b)
-            gt.transform.rotation.w = 1.0
-            transforms.append(gt)
-        self.tf_static_pub.publish(TFMessage(transforms=transforms))
+        enc = m.encode_tf_static(self.stream.scenario, start_time=self.p["start_time"],
+                                 frames=self.frames)
+        self.tf_static_pub.publish(enc.data[0])
 
     # ----------------------------------------------------------------- the end
 
