@@ -2,11 +2,15 @@
 ``imu_mount`` through the command line: ``trajgen generate`` records the mount in the bag's
 metadata, ``trajgen ins`` compensates it from there (or from ``--lever-arm`` /
 ``--mount-rpy-deg``) so that ``trajgen compare`` sees base_link errors as small as with the IMU
-at base_link, and every bad mount option or scenario field is one error line, exit 2.
+at base_link, and every bad mount option or scenario field is one error line, exit 2.  With
+``vibration``, ``trajgen ins`` starts at the vibrating IMU's state: the errors stay at the
+vibration's bounded oscillation, no ramp.
 """
 
 import json
+import math
 
+import numpy as np
 import pytest
 import yaml
 
@@ -110,3 +114,57 @@ def test_bad_mount_scenario_through_generate(tmp_path, capsys, mount, argv, fiel
     rc, _, err = call(["generate", sc, "-o", out, *argv], capsys)
     assert_one_error(rc, err, field, text)
     assert not out.exists()
+
+
+VIB_HOLD = {"name": "vibrating_hold", "imu_rate_hz": 400, "truth_rate_hz": 10,
+            "imu_mount": {"lever_arm_m": [0.5, -0.3, 0.2], "rpy_deg": [0.0, 0.0, 90.0]},
+            "vibration": {"sinusoidal": [
+                {"axis": "x", "kind": "angular", "frequency_hz": 5.0, "amplitude_deg": 0.5,
+                 "phase_deg": 90.0},
+                {"axis": "y", "kind": "angular", "frequency_hz": 5.0, "amplitude_deg": 0.5},
+                {"axis": "z", "kind": "linear", "frequency_hz": 30.0, "amplitude_m": 1e-4,
+                 "phase_deg": 30.0}]}}
+
+
+def _ins_errors(tmp_path, capsys, duration_s):
+    work = tmp_path / f"hold{duration_s:g}"
+    work.mkdir()
+    sc = dict(VIB_HOLD, segments=[{"type": "hold", "duration_s": duration_s}])
+    (work / "s.yaml").write_text(yaml.safe_dump(sc), encoding="utf-8")
+    for argv in (["generate", work / "s.yaml", "-o", work / "bag", "--ideal"],
+                 ["ins", work / "bag", "-o", work / "est", "--algorithm", "two_sample"],
+                 ["compare", work / "est", "--json", work / "c.json"]):
+        rc, out, err = call(argv, capsys)
+        assert rc == 0, err
+    s = json.loads((work / "c.json").read_text())
+    return {k: s[k]["max"] for k in ("attitude_error_rad", "velocity_error_mps",
+                                     "position_error_m")}
+
+
+def test_trajgen_ins_starts_at_the_vibrating_imu(tmp_path, capsys):
+    """
+    ``trajgen ins`` on a vibrating, mounted IMU (stationary base, a two-axis angular line:
+    coning, and a linear line) starts the INS at the IMU's vibrating state at t0, so its
+    base_link errors are the vibration the nominal-mount output conversion leaves, bounded,
+    ``theta_max`` in attitude, ``|r| theta_max + d_max`` in position,
+    ``omega_a |r| theta_max + omega_l d_max`` in velocity (``theta_max``: the cone's
+    half-angle), plus the algorithm's own error: at 400 Hz (two_sample) the position error
+    stays within twice the oscillation bound after 15 s and after 30 s (no ramp).  Started
+    at the nominal mount instead, d'(0) and theta(0) x gravity ramp the position (38 m after
+    30 s, at 100 Hz as at 400 Hz: an initialisation error, not the algorithm's).
+    """
+    r = np.linalg.norm(VIB_HOLD["imu_mount"]["lever_arm_m"])
+    theta, d = math.radians(0.5), 1e-4
+    w_a, w_l = 2.0 * math.pi * 5.0, 2.0 * math.pi * 30.0
+    bound_p = r * theta + d
+    bound_v = w_a * r * theta + w_l * d
+    e1 = _ins_errors(tmp_path, capsys, 15.0)
+    e2 = _ins_errors(tmp_path, capsys, 30.0)
+    print("15 s", e1, "30 s", e2, "bounds", bound_p, bound_v, theta)
+    for e in (e1, e2):
+        assert e["attitude_error_rad"] <= 1.01 * theta
+        assert e["velocity_error_mps"] <= bound_v
+        assert e["position_error_m"] <= 2.0 * bound_p
+    # no growth beyond the algorithm's: the excess over the oscillation bound at 2x the
+    # duration stays within the bound itself
+    assert e2["position_error_m"] - e1["position_error_m"] <= bound_p

@@ -21,7 +21,7 @@ import numpy as np
 
 from trajgen_ros.core import frames as frames_math
 from trajgen_ros.core.samples import NavStates
-from trajgen_ros.core.mount_ins import MountedIns
+from trajgen_ros.core.mount_ins import MountedIns, vibration_from_metadata
 from trajgen_ros.core.sensor import ImuMount, parse_mount
 from trajgen_ros.core.strapdown import MAX_GAP_S, STAMP_TOLERANCE, StrapdownIns
 from trajgen_ros.core.stream import (PERIOD_SPACINGS, ImuInput, StampPairer, imu_period_ns,
@@ -171,7 +171,10 @@ def ins_bag(input_bag, output_bag, *, algorithm, source="increments", gravity_mo
         The IMU mounting to compensate (:class:`trajgen_ros.core.mount_ins.MountedIns`, the
         INS then navigates base_link): the metadata's ``imu_mount`` (default; none: the IMU
         at base_link), none (``None``: no compensation), or this one (a note when it
-        differs from the metadata's).
+        differs from the metadata's).  Unless ``None``, a run that vibrates (the metadata's
+        ``vibration`` and ``seed``) starts the INS at the vibrating IMU's initial state
+        (:func:`trajgen_ros.core.mount_ins.vibration_from_metadata`; output at base_link
+        through the nominal mount).
 
     Returns
     -------
@@ -207,7 +210,15 @@ def ins_bag(input_bag, output_bag, *, algorithm, source="increments", gravity_mo
             else:
                 model[key] = default
                 notes.append(f"{key} {default} assumed (the bag does not say; {flag} sets it)")
+        # the run's vibration starts the INS at the vibrating IMU (MountedIns), unless no
+        # mount compensation is asked for
+        vibration = None if mount is None else vibration_from_metadata(meta)
         mount = _mount_choice(mount, meta, notes)
+        if vibration is not None:
+            if mount is None:
+                mount = ImuMount(lever_arm=(0.0, 0.0, 0.0), rpy=(0.0, 0.0, 0.0))
+            notes.append(f"IMU vibration from the metadata ({len(vibration.omega)} lines): the "
+                         "INS starts at the vibrating IMU's initial state")
         for note in notes:
             print(f"note       {note}", file=out)
         have_inc = m.TOPIC_DTHETA in firsts and m.TOPIC_DV in firsts
@@ -231,7 +242,8 @@ def ins_bag(input_bag, output_bag, *, algorithm, source="increments", gravity_mo
             writer.add_topic(m.TOPIC_INS_FIX, m.NAVSATFIX)
             run = _Run(stream, setup, writer, keep, imu_topics, dt=dt, algorithm=algorithm,
                        model=model, second_order_rotation=second_order_rotation,
-                       higher_order=higher_order, gaps=gaps, max_gap_s=max_gap_s, mount=mount)
+                       higher_order=higher_order, gaps=gaps, max_gap_s=max_gap_s, mount=mount,
+                       vibration=vibration)
             result = run.go(window, progress)
             writer.close()
         except BaseException:
@@ -255,9 +267,11 @@ class _Run:
     """The state of one streamed INS run (see :func:`ins_bag`)."""
 
     def __init__(self, stream, setup, writer, keep, imu_topics, *, dt, algorithm, model,
-                 second_order_rotation, higher_order, gaps, max_gap_s, mount=None):
+                 second_order_rotation, higher_order, gaps, max_gap_s, mount=None,
+                 vibration=None):
         self.stream, self.setup, self.keep = stream, setup, set(keep)
         self.mount = mount
+        self.vibration = vibration
         self.output = _OrderedOutput(writer, keep + [m.TOPIC_INS_ODOM, m.TOPIC_INS_FIX])
         self.imu_topics = imu_topics
         self.imu = ImuInput(source="increments" if "dtheta" in imu_topics else "imu",
@@ -347,7 +361,10 @@ class _Run:
         if self.mount is None:
             self.ins = StrapdownIns(initial=initial, dt=self.dt, **self.kw)
         else:
-            self.ins = MountedIns(initial=initial, dt=self.dt, mount=self.mount, **self.kw)
+            # the epoch from the scenario start, from the stamps as the ins node has it
+            t_vib = np.array([(int(truth[0][i]) - int(self.setup.start_time_ns)) / 1e9])
+            self.ins = MountedIns(initial=initial, dt=self.dt, mount=self.mount,
+                                  vibration=self.vibration, t_vibration=t_vib, **self.kw)
         self._emit(initial)
         self._feed(rest)
 

@@ -23,17 +23,37 @@ velocity and position integrate.
 ``m_j = dtheta_j / dt`` of the last three increments, ``(11 m_k - 7 m_{k-1} + 2 m_{k-2}) / 6``
 (exact for a quadratic rate; error ``O(dt^3 omega''')``; at the start, fewer points, lower
 order).  (M2)'s error is that times ``|r|``; position (M1) and attitude are exact.
+
+A vibrating IMU (:mod:`.vibration`): the INS starts at the true state of the IMU frame at
+the initial epoch ``t0``, with the lever arm ``r(t0) = r_0 + C_m^b d(t0)``, its rate
+``r'(t0) = C_m^b d'(t0)`` and the rotation ``C_b^s(t0)`` of :meth:`.sensor.SensorModel.motion`
+(V1, V2) in (M1, M2) forwards,
+
+    x_s^e = x_b^e + C_b^e r(t0),   v_s^e = v_b^e + C_b^e (omega_eb^b x r(t0) + r'(t0)),
+    C_{b'}^{n_s} = C_e^{n_s} C_b^e C_s^b(t0) C_b^m                                   (M3)
+
+(``b'``: the IMU axes turned by the nominal ``C_m^b``, the axes the rotated increments
+are in; the vibration is rebuilt from the run's ``vibration`` section and seed,
+:func:`vibration_from_metadata`, exactly as the generator built it).  Otherwise the
+vibration's ``theta(t0)``, ``d(t0)``, ``d'(t0)`` would be a permanent initial error whose
+velocity and tilt parts ramp the position.  The output is moved back to base_link with the
+*nominal* mount (M1, M2): a real INS does not know its IMU's vibration, so the output
+carries the vibration itself, bounded -- ``|r| theta_max + d_max`` in position,
+``omega_v (d_max + |r| theta_max)`` in velocity, ``theta_max`` in attitude -- on top of the
+algorithm's error.
 """
 
 import numpy as np
 
 from . import earth
 from .rotation import mat_to_quat, quat_to_mat
+from . import MAT_FLU_RFU
 from .samples import NavStates
-from .sensor import _cross, rows_times
+from .sensor import SensorModel, _cross, rows_times
 from .strapdown import StrapdownIns
+from .vibration import parse_vibration
 
-__all__ = ["MountedIns", "base_to_imu_point", "imu_point_to_base"]
+__all__ = ["MountedIns", "base_to_imu_point", "imu_point_to_base", "vibration_from_metadata"]
 
 
 def _t(mat):
@@ -49,20 +69,69 @@ def _mm(a, b):
     return out
 
 
-def base_to_imu_point(states, mount, *, earth_rate=True):
+def vibration_from_metadata(meta, field="metadata.vibration"):
+    """
+    The run's :class:`~.vibration.Vibration` from its metadata (``vibration``, the scenario's
+    section as given, and ``seed``, the random part's phases; a missing seed is the
+    generator's default 0), or None when the run does not vibrate.
+
+    Raises
+    ------
+    InputError
+        A bad ``vibration`` section, named under ``field``.
+    """
+    raw = (meta or {}).get("vibration")
+    if raw is None:
+        return None
+    seed = meta.get("seed")
+    vib = parse_vibration(raw, seed=0 if seed is None else int(seed), field=field)
+    return vib if len(vib.omega) else None
+
+
+def _vibrating_mount(mount, vibration, t):
+    """
+    ``r(t)``, ``r'(t)``, ``r''(t)`` (base_link FLU [m], [m/s], [m/s^2]), ``C_{b'}^b(t)``
+    ((N, 3, 3), the rotated-increment axes ``b'`` in base axes) and ``omega_bb'^{b'}``
+    [rad/s] of a vibrating IMU at times ``t`` [s from the scenario start], from
+    :meth:`.sensor.SensorModel.motion` (V1, V2; its RFU labels turned back to FLU).
+    """
+    c_rfu, r, rd, rdd, w = SensorModel(mount, vibration).motion(
+        np.atleast_1d(np.asarray(t, dtype=float)))
+    flu = [rows_times(MAT_FLU_RFU, x) for x in (r, rd, rdd, w)]
+    # C_b^s (FLU) = P C P^T (P = MAT_FLU_RFU); C_{b'}^b = C_s^b C_m^s = (C_b^s)^T C_b^m
+    c_bs = np.empty_like(c_rfu)
+    for j in range(3):
+        col = rows_times(c_rfu, np.broadcast_to(MAT_FLU_RFU[j], (len(c_rfu), 3)))
+        c_bs[:, :, j] = rows_times(MAT_FLU_RFU, col)
+    c_b1b = _mm(_t(c_bs), np.broadcast_to(mount.mat_sb, c_bs.shape))
+    w_b1 = rows_times(mount.mat_bs, flu[3])                           # C_s^{b'} omega_bs^s
+    return flu[0], flu[1], flu[2], c_b1b, w_b1
+
+
+def base_to_imu_point(states, mount, *, earth_rate=True, vibration=None, t_vibration=None):
     """
     Move base_link states to the IMU point, base axes kept (M1, M2 forwards), with the
-    truth's rate (``omega_nb_b``, FLU) for the velocity.
+    truth's rate (``omega_nb_b``, FLU) for the velocity; with ``vibration``, to the
+    vibrating IMU's point and axes at the states' times (M3).
 
     Parameters
     ----------
     states : NavStates (base_link)
     mount : ImuMount
+    vibration : Vibration, optional
+        The IMU's vibration on the mount (None: a rigid mount).
+    t_vibration : (N,) array, optional
+        The states' times from the scenario start [s] for the vibration (default
+        ``states.t``).
 
     Returns
     -------
-    NavStates at the IMU point (attitude: base axes in the local-level frame there).
+    NavStates at the IMU point (attitude: base axes -- with vibration the nominally
+    rotated IMU axes ``b'`` -- in the local-level frame there).
     """
+    if vibration is not None:
+        return _base_to_vibrating_point(states, mount, vibration,
+                                        states.t if t_vibration is None else t_vibration)
     r = np.asarray(mount.lever_arm, dtype=float)
     c_nb = quat_to_mat(np.asarray(states.q_nb, dtype=float))          # C_b^{n_b}
     c_ne = earth.mat_ne(states.lat, states.lon)                       # C_e^{n_b}
@@ -80,6 +149,30 @@ def base_to_imu_point(states, mount, *, earth_rate=True):
     return NavStates(t=np.asarray(states.t, dtype=float), q_nb=mat_to_quat(c_nb_s),
                      v_n=rows_times(c_ne_s, v_e), lat=lat, lon=lon, h=h,
                      omega_nb_b=np.asarray(states.omega_nb_b, dtype=float), a_n=a_s)
+
+
+def _base_to_vibrating_point(states, mount, vibration, t_vib):
+    """:func:`base_to_imu_point` with vibration (M3)."""
+    r, rd, rdd, c_b1b, w_b1 = _vibrating_mount(mount, vibration, t_vib)
+    c_nb = quat_to_mat(np.asarray(states.q_nb, dtype=float))          # C_b^{n_b}
+    c_ne = earth.mat_ne(states.lat, states.lon)                       # C_e^{n_b}
+    c_eb = _mm(_t(c_ne), c_nb)                                        # C_b^e
+    w_en = earth.transport_rate_n(states.lat, states.h, states.v_n)
+    w_eb = states.omega_nb_b + rows_times(_t(c_nb), w_en)             # + C_n^b w_en^n
+    x_s = earth.geodetic_to_ecef(states.lat, states.lon, states.h) + rows_times(c_eb, r)
+    v_e = rows_times(_t(c_ne), states.v_n) + rows_times(c_eb, _cross(w_eb, r) + rd)
+    lat, lon, h = earth.ecef_to_geodetic(x_s)
+    c_ne_s = earth.mat_ne(lat, lon)
+    c_nb_s = _mm(c_ne_s, _mm(c_eb, c_b1b))                            # C_{b'}^{n_s}
+    # the rate of b': the base's turned into b', plus the vibration's own (V2)
+    w_nb1 = rows_times(_t(c_b1b), np.asarray(states.omega_nb_b, dtype=float)) + w_b1
+    # the a_n seed: the lever arm's centripetal, Coriolis and relative accelerations (S5
+    # without alpha x r, which the truth states do not give)
+    a_s = states.a_n + rows_times(c_nb, _cross(w_eb, _cross(w_eb, r))
+                                  + 2.0 * _cross(w_eb, rd) + rdd)
+    return NavStates(t=np.asarray(states.t, dtype=float), q_nb=mat_to_quat(c_nb_s),
+                     v_n=rows_times(c_ne_s, v_e), lat=lat, lon=lon, h=h,
+                     omega_nb_b=w_nb1, a_n=a_s)
 
 
 def imu_point_to_base(states, mount, omega_ib_b, *, earth_rate=True):
@@ -132,15 +225,26 @@ class MountedIns:
     dt : float
         Nominal IMU period [s].
     mount : ImuMount
+    vibration : Vibration, optional
+        The IMU's vibration on the mount (:func:`vibration_from_metadata`): the INS then
+        starts at the vibrating IMU's state (M3); the output is moved back to base_link with
+        the nominal mount all the same (the vibration stays in it, bounded: module
+        docstring).
+    t_vibration : (N,) array, optional
+        The initial states' times from the scenario start [s] (default ``initial.t``: a
+        time base that is the scenario's).
     **StrapdownIns keywords (algorithm, gravity_model, earth_rate, ...), passed on.
     """
 
-    def __init__(self, *, initial, dt, mount, earth_rate=True, **strapdown):
+    def __init__(self, *, initial, dt, mount, earth_rate=True, vibration=None,
+                 t_vibration=None, **strapdown):
         self.mount = mount
+        self.vibration = vibration
         self.dt = float(dt)
         self.earth_rate = bool(earth_rate)
         self._c_bs = mount.mat_bs
-        self.initial_point = base_to_imu_point(initial, mount, earth_rate=self.earth_rate)
+        self.initial_point = base_to_imu_point(initial, mount, earth_rate=self.earth_rate,
+                                               vibration=vibration, t_vibration=t_vibration)
         self.ins = StrapdownIns(initial=self.initial_point, dt=dt, earth_rate=earth_rate,
                                 **strapdown)
         self._t = np.empty(0)

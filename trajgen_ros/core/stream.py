@@ -480,7 +480,8 @@ class InsInput:
 
     # -- runs
 
-    def start(self, initial, *, epoch_ns, dt_ns, start_ns, mount=None, **ins_options):
+    def start(self, initial, *, epoch_ns, dt_ns, start_ns, mount=None, vibration=None,
+              **ins_options):
         """
         Begin a run at ``epoch_ns`` from the state ``initial`` (its ``t`` is replaced by the
         epoch in the run's time base).
@@ -498,6 +499,10 @@ class InsInput:
         mount : ImuMount, optional
             An IMU mounting to compensate (:class:`~.mount_ins.MountedIns`: the run
             navigates base_link from imu_link increments).
+        vibration : Vibration, optional
+            The IMU's vibration on ``mount`` (:func:`~.mount_ins.vibration_from_metadata`):
+            the run starts at the vibrating IMU's state at the epoch, its time from
+            ``start_ns`` (the scenario start) for the vibration.
         **ins_options
             Keyword arguments of :class:`StrapdownIns` (``dt``, ``initial`` and ``gaps``
             excepted: the live stream bridges).
@@ -519,8 +524,10 @@ class InsInput:
                                     **ins_options)
         else:
             from .mount_ins import MountedIns
+            t_vib = np.array([(int(epoch_ns) - int(start_ns)) / 1e9])
             self.ins = MountedIns(initial=init, dt=self.dt_ns / 1e9, mount=mount,
-                                  gaps="bridge", **ins_options)
+                                  vibration=vibration, t_vibration=t_vib, gaps="bridge",
+                                  **ins_options)
         self.runs += 1
         self._truth_ns = self._truth_ns[self._truth_ns > epoch_ns]
         events = []

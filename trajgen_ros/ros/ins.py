@@ -387,13 +387,13 @@ class InsNode(TrajgenNode):
         self.frames = m.Frames(map=p["map_frame"] or frames.get("map") or "map",
                                base=p["base_frame"] or frames.get("base") or "base_link")
         self.origin = origin
-        mount = self._mount(meta)
+        mount, vibration = self._mount(meta)
         first, events = self.input.start(
             initial, epoch_ns=chosen, dt_ns=dt_ns,
             start_ns=int(meta.get("start_time_ns", chosen)), algorithm=p["algorithm"],
             gravity_model=gravity, earth_rate=earth_rate,
             second_order_rotation=p["second_order_rotation"], higher_order=p["higher_order"],
-            max_gap_s=p["max_gap_s"], mount=mount)
+            max_gap_s=p["max_gap_s"], mount=mount, vibration=vibration)
         self._events(events)
         self._publish(first)
         self.get_logger().info(
@@ -401,21 +401,29 @@ class InsNode(TrajgenNode):
             f"dt {self.ins.dt:g} s, gravity {gravity}, earth rate {earth_rate}")
 
     def _mount(self, meta):
-        """The ImuMount to compensate (parameter ``imu_mount_source``), or None."""
-        from trajgen_ros.core.sensor import parse_mount
+        """The ImuMount to compensate (parameter ``imu_mount_source``) and the run's
+        vibration (from the metadata, as ``trajgen ins``), each or both None."""
+        from trajgen_ros.core.mount_ins import vibration_from_metadata
+        from trajgen_ros.core.sensor import ImuMount, parse_mount
         p = self.p
         source = p["imu_mount_source"]
         if source == "none":
-            return None
+            return None, None
         mount = None
         if source == "metadata" and meta.get("imu_mount") is not None:
             mount = parse_mount(meta["imu_mount"], field="trajgen/metadata.imu_mount")
         if mount is None:
             mount = self.param_mount
+        vibration = vibration_from_metadata(meta, field="trajgen/metadata.vibration")
+        if vibration is not None:
+            self.get_logger().info(f"IMU vibration from the metadata ({len(vibration.omega)} "
+                                   "lines): the INS starts at the vibrating IMU's state")
+        elif mount.is_identity:
+            return None, None
         if mount.is_identity:
-            return None
+            mount = ImuMount(lever_arm=(0.0, 0.0, 0.0), rpy=(0.0, 0.0, 0.0))
         self.get_logger().info(f"IMU mount compensated: {mount.to_dict()}")
-        return mount
+        return mount, vibration
 
     def _param_mount(self):
         """The ImuMount of the lever_arm_m / mount_rpy_deg parameters (an error names one)."""
