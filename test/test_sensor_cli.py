@@ -168,3 +168,28 @@ def test_trajgen_ins_starts_at_the_vibrating_imu(tmp_path, capsys):
     # no growth beyond the algorithm's: the excess over the oscillation bound at 2x the
     # duration stays within the bound itself
     assert e2["position_error_m"] - e1["position_error_m"] <= bound_p
+
+
+def test_vibration_from_metadata_is_the_generators(tmp_path, capsys):
+    """The INS rebuilds the generator's vibration from the bag's metadata (section and
+    seed, the random phases' stream), line for line, bit for bit; another seed differs."""
+    from trajgen_ros.core.mount_ins import vibration_from_metadata
+    from trajgen_ros.core.scenario import parse_scenario
+    from trajgen_ros.core.sensor import sensor_model
+    sc = dict(VIB_HOLD, imu_rate_hz=100, segments=[{"type": "hold", "duration_s": 1.0}])
+    sc["vibration"] = dict(sc["vibration"], random={
+        "f_lo_hz": 10, "f_hi_hz": 20, "resolution_hz": 1.0,
+        "linear_psd_g2_hz": [0, 2e-4, 0], "angular_psd_rad2_s2_hz": [1e-5, 0, 0]})
+    (tmp_path / "s.yaml").write_text(yaml.safe_dump(sc), encoding="utf-8")
+    rc, _, err = call(["generate", tmp_path / "s.yaml", "-o", tmp_path / "bag", "--ideal",
+                       "--seed", "7"], capsys)
+    assert rc == 0, err
+    meta = read_bag(tmp_path / "bag").metadata
+    assert meta["seed"] == 7
+    got = vibration_from_metadata(meta)
+    want = sensor_model(parse_scenario(sc), 7).vibration
+    other = sensor_model(parse_scenario(sc), 8).vibration
+    for name in ("kind", "axis", "amplitude", "omega", "phase"):
+        assert np.array_equal(getattr(got, name), getattr(want, name)), name
+    assert not np.array_equal(got.phase, other.phase)
+    assert vibration_from_metadata({"seed": 7}) is None
