@@ -129,47 +129,34 @@ def base_to_imu_point(states, mount, *, earth_rate=True, vibration=None, t_vibra
     NavStates at the IMU point (attitude: base axes -- with vibration the nominally
     rotated IMU axes ``b'`` -- in the local-level frame there).
     """
-    if vibration is not None:
-        return _base_to_vibrating_point(states, mount, vibration,
-                                        states.t if t_vibration is None else t_vibration)
-    r = np.asarray(mount.lever_arm, dtype=float)
+    rigid = vibration is None
+    if rigid:
+        r, rd, rdd, c_b1b = np.asarray(mount.lever_arm, dtype=float), None, None, None
+    else:
+        r, rd, rdd, c_b1b, w_b1 = _vibrating_mount(
+            mount, vibration, states.t if t_vibration is None else t_vibration)
     c_nb = quat_to_mat(np.asarray(states.q_nb, dtype=float))          # C_b^{n_b}
     c_ne = earth.mat_ne(states.lat, states.lon)                       # C_e^{n_b}
     c_eb = _mm(_t(c_ne), c_nb)                                        # C_b^e
     w_en = earth.transport_rate_n(states.lat, states.h, states.v_n)
     w_eb = states.omega_nb_b + rows_times(_t(c_nb), w_en)             # + C_n^b w_en^n
     x_s = earth.geodetic_to_ecef(states.lat, states.lon, states.h) + rows_times(c_eb, r)
-    v_e = rows_times(_t(c_ne), states.v_n) + rows_times(c_eb, _cross(w_eb, r))
+    v_rel = _cross(w_eb, r) if rigid else _cross(w_eb, r) + rd
+    v_e = rows_times(_t(c_ne), states.v_n) + rows_times(c_eb, v_rel)
     lat, lon, h = earth.ecef_to_geodetic(x_s)
     c_ne_s = earth.mat_ne(lat, lon)
-    c_nb_s = _mm(c_ne_s, c_eb)
-    # a_n seeds the INS's first mid-interval extrapolation: the centripetal part of the
-    # lever arm is added (the angular acceleration is not known from the truth states)
-    a_s = states.a_n + rows_times(c_nb, _cross(w_eb, _cross(w_eb, r)))
-    return NavStates(t=np.asarray(states.t, dtype=float), q_nb=mat_to_quat(c_nb_s),
-                     v_n=rows_times(c_ne_s, v_e), lat=lat, lon=lon, h=h,
-                     omega_nb_b=np.asarray(states.omega_nb_b, dtype=float), a_n=a_s)
-
-
-def _base_to_vibrating_point(states, mount, vibration, t_vib):
-    """:func:`base_to_imu_point` with vibration (M3)."""
-    r, rd, rdd, c_b1b, w_b1 = _vibrating_mount(mount, vibration, t_vib)
-    c_nb = quat_to_mat(np.asarray(states.q_nb, dtype=float))          # C_b^{n_b}
-    c_ne = earth.mat_ne(states.lat, states.lon)                       # C_e^{n_b}
-    c_eb = _mm(_t(c_ne), c_nb)                                        # C_b^e
-    w_en = earth.transport_rate_n(states.lat, states.h, states.v_n)
-    w_eb = states.omega_nb_b + rows_times(_t(c_nb), w_en)             # + C_n^b w_en^n
-    x_s = earth.geodetic_to_ecef(states.lat, states.lon, states.h) + rows_times(c_eb, r)
-    v_e = rows_times(_t(c_ne), states.v_n) + rows_times(c_eb, _cross(w_eb, r) + rd)
-    lat, lon, h = earth.ecef_to_geodetic(x_s)
-    c_ne_s = earth.mat_ne(lat, lon)
-    c_nb_s = _mm(c_ne_s, _mm(c_eb, c_b1b))                            # C_{b'}^{n_s}
-    # the rate of b': the base's turned into b', plus the vibration's own (V2)
-    w_nb1 = rows_times(_t(c_b1b), np.asarray(states.omega_nb_b, dtype=float)) + w_b1
-    # the a_n seed: the lever arm's centripetal, Coriolis and relative accelerations (S5
-    # without alpha x r, which the truth states do not give)
-    a_s = states.a_n + rows_times(c_nb, _cross(w_eb, _cross(w_eb, r))
-                                  + 2.0 * _cross(w_eb, rd) + rdd)
+    c_nb_s = _mm(c_ne_s, c_eb if rigid else _mm(c_eb, c_b1b))         # C_{b'}^{n_s}
+    # a_n seeds the INS's first mid-interval extrapolation: the lever arm's centripetal
+    # (and with vibration its Coriolis and relative) accelerations are added (S5 without
+    # alpha x r: the angular acceleration is not known from the truth states)
+    a_rel = _cross(w_eb, _cross(w_eb, r))
+    if rigid:
+        w_nb1 = np.asarray(states.omega_nb_b, dtype=float)
+    else:
+        a_rel = a_rel + 2.0 * _cross(w_eb, rd) + rdd
+        # the rate of b': the base's turned into b', plus the vibration's own (V2)
+        w_nb1 = rows_times(_t(c_b1b), np.asarray(states.omega_nb_b, dtype=float)) + w_b1
+    a_s = states.a_n + rows_times(c_nb, a_rel)
     return NavStates(t=np.asarray(states.t, dtype=float), q_nb=mat_to_quat(c_nb_s),
                      v_n=rows_times(c_ne_s, v_e), lat=lat, lon=lon, h=h,
                      omega_nb_b=w_nb1, a_n=a_s)
