@@ -103,6 +103,27 @@ def test_quadrature_converged():
                 assert np.max(rel) <= 1e-14, (name, what)
 
 
+def dd_gauss_nodes(traj, a, t, n_gl):
+    """
+    The ideal rate and specific force (RFU) at ``n_gl`` Gauss-Legendre nodes of each interval
+    ``(a_k, t_k]`` (each inside one piece), the node times formed in double-double in the
+    piece's own time (``Trajectory.evaluate_local`` with ``tau_lo``).
+
+    Returns
+    -------
+    om, f : (N * n_gl, 3); w : (n_gl,) the weights; rad : (N,) the half-lengths.
+    """
+    from trajgen_ros.core.ddouble import two_sum
+    x, w = np.polynomial.legendre.leggauss(n_gl)
+    j = traj.piece_index(0.5 * (a + t))
+    rad = 0.5 * (t - a)
+    a_loc, a_lo = two_sum(a, -traj.starts[j])
+    tau, lo = two_sum(a_loc[:, None], rad[:, None] * (1.0 + x[None, :]))
+    om, f, _ = traj.rates_and_force(tau.ravel(), np.repeat(j, n_gl), local=True,
+                                    tau_lo=(lo + a_lo[:, None]).ravel())
+    return om, f, w, rad
+
+
 def dd_gauss_reference(traj, t, dt, n_gl=40):
     """
     Increments by Gauss-Legendre quadrature with ``n_gl`` points on each whole sample
@@ -111,15 +132,8 @@ def dd_gauss_reference(traj, t, dt, n_gl=40):
     accumulated in long double: quadrature error far below rounding (w dt <= 0.2 here),
     and no rounding noise from the time arguments.
     """
-    from trajgen_ros.core.ddouble import two_sum
-    x, w = np.polynomial.legendre.leggauss(n_gl)
     a = np.concatenate([[t[0] - dt], t[:-1]])
-    j = traj.piece_index(0.5 * (a + t))
-    rad = 0.5 * (t - a)
-    a_loc, a_lo = two_sum(a, -traj.starts[j])
-    tau, lo = two_sum(a_loc[:, None], rad[:, None] * (1.0 + x[None, :]))
-    om, f, _ = traj.rates_and_force(tau.ravel(), np.repeat(j, n_gl), local=True,
-                                    tau_lo=(lo + a_lo[:, None]).ravel())
+    om, f, w, rad = dd_gauss_nodes(traj, a, t, n_gl)
     v = np.concatenate([om, f], axis=1).reshape(len(t), n_gl, 6).astype(np.longdouble)
     out = (rad[:, None, None].astype(np.longdouble) * w[None, :, None] * v).sum(axis=1)
     return out[:, :3].astype(float), out[:, 3:].astype(float)

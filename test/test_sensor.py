@@ -21,6 +21,7 @@ import math
 import numpy as np
 import pytest
 
+from test_imu import dd_gauss_nodes
 from trajgen_ros.core import imu, sensor
 from trajgen_ros.core.ddouble import two_sum
 from trajgen_ros.core.generate import collect, generate, open_stream
@@ -151,13 +152,7 @@ def dd_sensor_reference(traj, a, t, mount, n_gl=40):
     all computed here from the base-link truth, FLU; intervals ``(a, t]`` (the sample times
     themselves: ``t - dt`` would change the interval length by its rounding).
     """
-    x, w = np.polynomial.legendre.leggauss(n_gl)
-    j = traj.piece_index(0.5 * (a + t))
-    rad = 0.5 * (t - a)
-    a_loc, a_lo = two_sum(a, -traj.starts[j])
-    tau, lo = two_sum(a_loc[:, None], rad[:, None] * (1.0 + x[None, :]))
-    om, f, _ = traj.rates_and_force(tau.ravel(), np.repeat(j, n_gl), local=True,
-                                    tau_lo=(lo + a_lo[:, None]).ravel())
+    om, f, w, rad = dd_gauss_nodes(traj, a, t, n_gl)
     om, f = rfu_to_flu(om), rfu_to_flu(f)
     r = np.asarray(mount.lever_arm)
     g = np.hstack([om, f + np.cross(om, np.cross(om, r))]) @ np.kron(np.eye(2), mount.mat_sb).T
